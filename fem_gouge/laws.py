@@ -1,0 +1,193 @@
+"""The STZ constitutive laws with grain fragmentation, each written once.
+
+Every law takes plain numbers, NumPy arrays (real or complex, for complex-step derivatives) or
+UFL expressions; the backend is chosen from the arguments, so the 0-D solver, the finite-volume
+reference and the finite-element forms evaluate the same lines.  Equation labels are the paper's.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .params import Params
+
+
+class _NumpyOps:
+    exp, sqrt, tanh, log = np.exp, np.sqrt, np.tanh, np.log
+
+    @staticmethod
+    def where(cond, a, b):
+        return np.where(cond, a, b)
+
+    @staticmethod
+    def gt(x, y):
+        return np.real(x) > np.real(y)
+
+
+class _UflOps:
+    def __init__(self):
+        import ufl
+        self.ufl = ufl
+        self.exp, self.sqrt, self.tanh, self.log = ufl.exp, ufl.sqrt, ufl.tanh, ufl.ln
+
+    def where(self, cond, a, b):
+        return self.ufl.conditional(cond, a, b)
+
+    def gt(self, x, y):
+        return self.ufl.gt(x, y)
+
+
+_NUMPY = _NumpyOps()
+_UFL = None
+
+
+def ops(*args):
+    """The math backend for these arguments: UFL if any of them is a UFL expression."""
+    global _UFL
+    for x in args:
+        if type(x).__module__.startswith("ufl") or hasattr(x, "ufl_shape"):
+            if _UFL is None:
+                _UFL = _UflOps()
+            return _UFL
+    return _NUMPY
+
+
+# --- grain scale ---------------------------------------------------------------------------
+def tau(P: Params, a):
+    """Inertial time tau = a sqrt(rho_G / p) (remark after eq:strainrate)."""
+    return a * np.sqrt(P.rho_G / P.p)
+
+
+def p_th(P: Params, a):
+    """Threshold pressure p_th = sqrt(2 E gamma_G / (pi a)) (Sec. V)."""
+    return ops(a).sqrt(2.0 * P.E * P.gamma_G / (np.pi * a))
+
+
+def kappa(P: Params, a):
+    """Breakage factor kappa = kappa0 exp(-p_th(a)/p) (Sec. V, eq:adot1)."""
+    return P.kappa0 * ops(a).exp(-p_th(P, a) / P.p)
+
+
+def kappa_chi(P: Params, a):
+    """Breakage factor of the chi source: exp(-p_th/p) (eq:chidot) or, with
+    breakage_exponent='printed', exp(-gamma_G/(p a)) as printed in eq:chidot2."""
+    if P.breakage_exponent == "printed":
+        return P.kappa0 * ops(a).exp(-P.gamma_G / (P.p * a))
+    return kappa(P, a)
+
+
+# --- STZ closure -----------------------------------------------------------------------------
+def Lambda(P: Params, chi):
+    """Quasi-stationary STZ density Lambda = 2 exp(-1/chi) (eq:Lambda_eq)."""
+    return 2.0 * ops(chi).exp(-1.0 / chi)
+
+
+def C(P: Params, s):
+    """Rate factor C(s) = R0 (Sec. VIII)."""
+    return P.R0
+
+
+def T(P: Params, s, chi, a):
+    """T(s) = tanh(A eps0 s/(p eps_Z chi)) with A below eq:W2, or 1 (T_law='unity', the paper's)."""
+    if P.T_law == "unity":
+        return 1.0
+    o = ops(s, chi, a)
+    A = 1.0 - kappa(P, a) * (1.0 - 3.0 * P.p * a / P.gamma_G * P.eps_Z * (chi + 1.0) * Lambda(P, chi))
+    return o.tanh(A * P.eps0 * s / (P.p * P.eps_Z * chi))
+
+
+def T_minus_m_eq(P: Params, s, chi, a):
+    """The driving factor T(s) - m_eq(s) of eq:D_pl, with m_eq the stable root of eq:m_eq.
+
+    rho = 0: m_eq = T below the yield stress (s T < s0) and s0/s above it.
+    rho > 0: m_eq = 2 T / (B + sqrt(B^2 - 4 s T / s0)), B = 1 + s T / s0 + rho / (2 C),
+    the smaller root of eq:m_eq written without cancellation.
+    """
+    o = ops(s, chi, a)
+    Ts = T(P, s, chi, a)
+    if P.rho == 0.0:
+        above = o.gt(s * Ts, P.s0)
+        s_safe = o.where(above, s, P.s0)          # no division by a small or negative s
+        return o.where(above, Ts - P.s0 / s_safe, 0.0 * s)
+    B = 1.0 + s * Ts / P.s0 + P.rho / (2.0 * C(P, s))
+    m_eq = 2.0 * Ts / (B + o.sqrt(B * B - 4.0 * s * Ts / P.s0))
+    return Ts - m_eq
+
+
+def gdot_pl(P: Params, s, chi, a):
+    """Plastic strain rate gdot_pl = 2 eps0 Lambda C (T - m_eq) / tau(a) (eq:D_pl, eq:q_s)."""
+    return 2.0 * P.eps0 * Lambda(P, chi) * C(P, s) * T_minus_m_eq(P, s, chi, a) / tau(P, a)
+
+
+def chi_hat(P: Params, q):
+    """Steady-state compactivity chi_hat(q): chi_hat0, or eq:vft inverted for chi_hat.
+
+    The VFT inversion solves ln(q0/q) = A/x + alpha_eff(x) for x > chi_hat0 by a fixed number of
+    Newton steps on u = ln(x - chi_hat0), so that the same lines build a UFL expression.
+    """
+    if P.chi_hat_law == "constant":
+        return P.chi_hat0
+    o = ops(q)
+    c0, c1 = P.chi_hat0, P.vft_chi_hat1
+    lhs = o.log(P.vft_q0 / o.where(o.gt(q, 1e-300 * P.vft_q0), q, 1e-300 * P.vft_q0))
+    u = np.log(P.vft_chi_hatA - c0) + 0.0 * q
+    for _ in range(VFT_NEWTON_STEPS):
+        d = o.exp(u)
+        x = c0 + d
+        decay = o.exp(-P.vft_b * d / (P.vft_chi_hatA - c0))
+        f = P.vft_A / x + c1 / d * decay - lhs
+        dfdu = d * (-P.vft_A / x**2 - c1 / d**2 * decay
+                    - c1 / d * decay * P.vft_b / (P.vft_chi_hatA - c0))
+        u = u - f / dfdu
+    return c0 + o.exp(u)
+
+
+VFT_NEWTON_STEPS = 30
+
+
+# --- evolution laws --------------------------------------------------------------------------
+def chi_source(P: Params, s, chi, a):
+    """Local part of eq:chidot2: (1 - chi/chi_hat(q)) (s/p) gdot_pl (1 - kappa)/(c0 eps_Z)."""
+    g = gdot_pl(P, s, chi, a)
+    ch = chi_hat(P, tau(P, a) * g)
+    return (1.0 - chi / ch) * (s / P.p) * g * (1.0 - kappa_chi(P, a)) / (P.c0 * P.eps_Z)
+
+
+def a_rate(P: Params, s, chi, a):
+    """Grain size rate da/dt = -kappa(a) gdot_pl s a^2 / gamma_G (eq:adot3)."""
+    return -kappa(P, a) * gdot_pl(P, s, chi, a) * s * a * a / P.gamma_G
+
+
+def s_rate(P: Params, gdot, mean_gdot_pl):
+    """Stress rate ds/dt = G (gdot - <gdot_pl>) (eq:sdot, eq:sdot2)."""
+    return P.G * (gdot - mean_gdot_pl)
+
+
+def diffusivity_chi(P: Params, a):
+    """Grain-scale diffusivity D0 a^2 of eq:Xdot3."""
+    return P.D0 * a * a
+
+
+# --- energy budget per unit volume (Sec. VIII) -----------------------------------------------
+def plastic_work_rate(P: Params, s, chi, a):
+    """Plastic work rate s gdot_pl."""
+    return s * gdot_pl(P, s, chi, a)
+
+
+def fracture_rate(P: Params, a, adot):
+    """New-surface energy rate dU_G/dt / V0 = -(gamma_G / a^2) da/dt (eq:U_G)."""
+    return -P.gamma_G / (a * a) * adot
+
+
+def compaction_rate(P: Params, chi, a, chidot, adot):
+    """p dV/dt / V0 = p eps_Z [c0 (chidot + 3 chi adot/a) + (2/chi^2) exp(-1/chi) chidot] (Sec. VIII)."""
+    return P.p * P.eps_Z * (P.c0 * (chidot + 3.0 * chi * adot / a)
+                            + 2.0 / (chi * chi) * ops(chi).exp(-1.0 / chi) * chidot)
+
+
+def steady_flow_stress_no_breakage(P: Params, gdot: float) -> float:
+    """Closed-form steady flow stress without breakage, chi = chi_hat0, T = 1, rho = 0:
+    s = s0 / (1 - gdot tau(a0) / (4 eps0 R0 exp(-1/chi_hat0)))  (from eq:q_s)."""
+    x = gdot * tau(P, P.a0) / (4.0 * P.eps0 * P.R0 * np.exp(-1.0 / P.chi_hat0))
+    if x >= 1.0:
+        raise ValueError("no steady state: gdot exceeds the maximal plastic rate at chi_hat0")
+    return P.s0 / (1.0 - x)

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Installs everything fem_gouge needs on Debian 12 (bookworm); safe to run again.
+#  1. Debian packages: FEniCSx (dolfinx 0.5.2) for /usr/bin/python3, gmsh, meshio, SciPy, matplotlib.
+#  2. A virtual environment .venv that sees those system packages.
+#  3. pip packages (pytest, tqdm, pyvista) with numpy pinned to Debian's version, because a
+#     numpy 2.x wheel breaks petsc4py ("numpy.dtype size changed").
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+DEBS="python3-dolfinx python3-gmsh python3-meshio python3-scipy python3-matplotlib python3-venv
+      python3-pip libgl1 libxrender1 openmpi-bin"
+missing=""
+for pkg in $DEBS; do
+    dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing="$missing $pkg"
+done
+if [ -n "$missing" ]; then
+    SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    echo "bootstrap: installing Debian packages:$missing"
+    $SUDO apt-get update -q
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends $missing
+fi
+
+if [ ! -x .venv/bin/python ]; then
+    echo "bootstrap: creating .venv (with system site packages)"
+    /usr/bin/python3 -m venv --system-site-packages .venv
+fi
+
+NUMPY_VERSION=$(/usr/bin/python3 -c "import numpy; print(numpy.__version__)")
+echo "numpy==$NUMPY_VERSION" > .venv/constraints.txt
+.venv/bin/python -m pip install -q --disable-pip-version-check -c .venv/constraints.txt -e ".[dev]"
+.venv/bin/python -c "import dolfinx, petsc4py, fem_gouge" \
+    || { echo "bootstrap: the environment does not import dolfinx/petsc4py/fem_gouge" >&2; exit 1; }
+touch .venv/.bootstrap-stamp
+echo "bootstrap: environment ready in .venv"
