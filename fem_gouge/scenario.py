@@ -54,7 +54,9 @@ class MeshOptions:
 
 @dataclass(frozen=True)
 class SolverOptions:
-    rtol: float = _p(1e-4, "-", "1", "-", "relative local error per time step")
+    integrator: str = _p("bdf2", "-", "-", "-", "'bdf2' (variable-step BDF2) or 'euler' (backward "
+                         "Euler)", check="choice", choices=("bdf2", "euler"))
+    rtol: float = _p(1e-6, "-", "1", "-", "relative local error per time step (chi: error in 1/chi)")
     dt_initial_strain: float = _p(1e-4, "-", "1", "-", "first step, as strain gdot dt")
     dt_max_strain: float = _p(5e-3, "-", "1", "-", "largest step, as strain gdot dt")
     dt_min: float = _p(1e-12, "-", "s", "-", "step floor: below it the run stops with an error")

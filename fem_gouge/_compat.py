@@ -1,0 +1,189 @@
+"""Every dolfinx-version-specific call of fem_gouge, and nothing else (written for dolfinx 0.5.2).
+
+Moving to a newer dolfinx should be a change to this file only: the rest of the package calls
+these thin wrappers and never `dolfinx.fem.FunctionSpace`, `u.vector`, `gmshio` & co. directly.
+Known renames in later versions are noted next to each wrapper.
+"""
+from __future__ import annotations
+
+import numpy as np
+import ufl
+from dolfinx import fem, io
+from dolfinx.fem import petsc as fem_petsc
+from petsc4py import PETSc
+
+ScalarType = PETSc.ScalarType
+
+
+# --- meshes ------------------------------------------------------------------------------------
+def model_to_mesh(model, comm, rank: int, gdim: int):
+    """dolfinx mesh (and cell, facet tags) from a gmsh model living on `rank` (0.7+: returns the
+    same triple; 0.8+: a MeshData named tuple, and gmshio moved arguments)."""
+    from dolfinx.io import gmshio
+    return gmshio.model_to_mesh(model, comm, rank, gdim=gdim)
+
+
+def num_cells_global(mesh) -> int:
+    return mesh.topology.index_map(mesh.topology.dim).size_global
+
+
+def num_cells_local(mesh) -> int:
+    return mesh.topology.index_map(mesh.topology.dim).size_local
+
+
+def mesh_comm(mesh):
+    return mesh.comm
+
+
+def gdim(mesh) -> int:
+    return mesh.geometry.dim
+
+
+# --- spaces and functions -------------------------------------------------------------------
+def p1_space(mesh, components: int = 1):
+    """Continuous P1 space: scalar (components=1) or `components` P1 fields blocked per node
+    (0.7+: fem.functionspace(mesh, ("Lagrange", 1, (components,))))."""
+    if components == 1:
+        return fem.FunctionSpace(mesh, ("CG", 1))
+    element = ufl.VectorElement("CG", mesh.ufl_cell(), 1, dim=components)
+    return fem.FunctionSpace(mesh, element)
+
+
+def function(V, name: str | None = None):
+    return fem.Function(V, name=name) if name else fem.Function(V)
+
+
+def constant(mesh, value: float):
+    return fem.Constant(mesh, ScalarType(value))
+
+
+def set_constant(c, value: float):
+    c.value = value
+
+
+def constant_value(c) -> float:
+    return float(c.value)
+
+
+def block_size(V) -> int:
+    return V.dofmap.index_map_bs
+
+
+def owned_nodes(V) -> int:
+    """Number of locally owned nodes (blocks) of V."""
+    return V.dofmap.index_map.size_local
+
+
+def global_nodes(V) -> int:
+    return V.dofmap.index_map.size_global
+
+
+def node_range(V):
+    """Global index range (start, stop) of the locally owned nodes of V."""
+    return tuple(V.dofmap.index_map.local_range)
+
+
+def num_ghost_nodes(V) -> int:
+    return V.dofmap.index_map.num_ghosts
+
+
+def dof_coordinates(V) -> np.ndarray:
+    """Coordinates (n_nodes_local_with_ghosts, 3) of the nodes of V."""
+    return V.tabulate_dof_coordinates()
+
+
+def cell_dofs_array(V) -> np.ndarray:
+    return V.dofmap.list.array
+
+
+def values(u) -> np.ndarray:
+    """The local array (owned then ghost entries, blocked per node) of a Function."""
+    return u.x.array
+
+
+def scatter_forward(u):
+    """Update the ghost entries of u from their owners."""
+    u.x.scatter_forward()
+
+
+def interpolation_points(V) -> np.ndarray:
+    """Reference interpolation points of V's element (0.7+: V.element.interpolation_points())."""
+    pts = V.element.interpolation_points
+    return pts() if callable(pts) else pts
+
+
+def expression(expr, V):
+    """A compiled UFL expression evaluated at the interpolation points of V."""
+    return fem.Expression(expr, interpolation_points(V))
+
+
+def interpolate(u, expr_or_function):
+    u.interpolate(expr_or_function)
+
+
+# --- forms and assembly ---------------------------------------------------------------------
+def form(a, jit_params: dict | None = None):
+    return fem.form(a, jit_params=jit_params or {})
+
+
+def vertex_measure(mesh):
+    """dx with the vertex (nodal, 'lumped') quadrature rule."""
+    return ufl.Measure("dx", domain=mesh,
+                       metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+
+
+def gauss_measure(mesh, degree: int):
+    """dx with a fixed Gauss degree (so that UFL never estimates a huge one from exp())."""
+    return ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": int(degree)})
+
+
+def assemble_scalar_local(M) -> float:
+    """Rank-local value of a compiled functional; callers must allreduce."""
+    return float(fem.assemble_scalar(M))
+
+
+def create_vector(L) -> PETSc.Vec:
+    """A ghosted PETSc vector for the compiled linear form L."""
+    return fem_petsc.create_vector(L)
+
+
+def assemble_vector_into(b: PETSc.Vec, L):
+    """b <- assembled L, owned entries complete (ghost contributions added to their owners)."""
+    with b.localForm() as b_local:
+        b_local.set(0.0)
+    fem_petsc.assemble_vector(b, L)
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+
+def create_matrix(a) -> PETSc.Mat:
+    return fem_petsc.create_matrix(a)
+
+
+def assemble_matrix_into(A: PETSc.Mat, a):
+    A.zeroEntries()
+    fem_petsc.assemble_matrix(A, a)
+    A.assemble()
+
+
+# --- output -----------------------------------------------------------------------------------
+class XDMFWriter:
+    """An XDMF time series of P1 functions on one mesh (0.7+: same API)."""
+
+    def __init__(self, comm, path, mesh):
+        self._file = io.XDMFFile(comm, str(path), "w")
+        self._file.write_mesh(mesh)
+
+    def write_function(self, u, t: float):
+        self._file.write_function(u, t)
+
+    def close(self):
+        self._file.close()
+
+
+def cell_diameters(mesh) -> np.ndarray:
+    """Diameters of the locally owned cells."""
+    from dolfinx import cpp
+    tdim = mesh.topology.dim
+    n = mesh.topology.index_map(tdim).size_local
+    return cpp.mesh.h(getattr(mesh, "_mesh", mesh), tdim,
+                      np.arange(n, dtype=np.int32))

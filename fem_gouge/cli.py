@@ -1,0 +1,92 @@
+"""The `fem-gouge` command: argument parsing only; the work is in fem_gouge.runner."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import scenario as scenario_mod
+from .params import ParameterError, describe
+from .runner import SolverError, run
+
+EXIT_BAD_INPUT = 2
+EXIT_SOLVER = 3
+
+
+def _parse_sets(items) -> dict:
+    overrides = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ParameterError(f"--set {item!r}: expected name=value")
+        overrides[name.strip()] = scenario_mod.parse_value(name.strip(), value.strip())
+    return overrides
+
+
+def cmd_list(args):
+    for name in scenario_mod.builtin_names():
+        scn = scenario_mod.load(name)
+        print(f"{name:20s} {scn.kind:12s} {scn.description}")
+
+
+def cmd_show(args):
+    scn = scenario_mod.load(args.scenario).with_options(**_parse_sets(args.set))
+    print(f"{scn.name} ({scn.kind}): {scn.description}")
+    for group in scenario_mod.GROUPS:
+        print(f"[{group}]")
+        for d in describe(getattr(scn, group)):
+            eq = f"  ({d['eq']})" if d["eq"] not in ("", "-") else ""
+            unit = "" if d["unit"] in ("", "-", "1") else f" {d['unit']}"
+            print(f"  {d['name']:18s} = {d['value']!r}{unit}   {d['doc']}{eq}")
+
+
+def cmd_run(args):
+    scn = scenario_mod.load(args.scenario)
+    overrides = _parse_sets(args.set)
+    out = Path(args.out) if args.out else Path("results") / scn.name
+    result = run(scn, out=out, overrides=overrides, force=args.force, quiet=args.quiet)
+    if not args.quiet and _rank() == 0:
+        print(f"{scn.name}: {result.summary['solver']['steps']} steps in "
+              f"{result.summary['solver']['wall_time_s']:.1f} s; output in {out}/")
+
+
+def _rank() -> int:
+    if "mpi4py" in sys.modules:
+        from mpi4py import MPI
+        return MPI.COMM_WORLD.rank
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="fem-gouge", description=__doc__.split(":")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="list the built-in scenarios").set_defaults(func=cmd_list)
+    p_show = sub.add_parser("show", help="print a scenario's resolved options with units")
+    p_show.add_argument("scenario", help="built-in name or a .toml file")
+    p_show.add_argument("--set", action="append", metavar="NAME=VALUE")
+    p_show.set_defaults(func=cmd_show)
+    p_run = sub.add_parser("run", help="run a scenario")
+    p_run.add_argument("scenario", help="built-in name or a .toml file")
+    p_run.add_argument("--set", action="append", metavar="NAME=VALUE",
+                       help="change an option (see `fem-gouge show SCENARIO`)")
+    p_run.add_argument("--out", help="output directory (default results/<scenario>)")
+    p_run.add_argument("--force", action="store_true", help="replace an existing output directory")
+    p_run.add_argument("--quiet", action="store_true", help="no progress output")
+    p_run.set_defaults(func=cmd_run)
+    args = parser.parse_args(argv)
+    try:
+        args.func(args)
+    except ParameterError as exc:
+        print(f"fem-gouge: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except SolverError as exc:
+        print(f"fem-gouge: solver error: {exc}", file=sys.stderr)
+        return EXIT_SOLVER
+    except KeyboardInterrupt:
+        print("fem-gouge: interrupted; no output was kept", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""UFL residuals of one implicit (backward) Euler step of the band problem (Sec. IX):
+chi (eq:chidot2), a (eq:adot3) and the uniform stress s (eq:sdot2).  Every constitutive law comes
+from fem_gouge.laws; this module only discretises.  Dimension independent: the forms use
+grad/dot only, so the same code runs on an interval and on a 2-D layer.
+
+Unknowns
+    chi   P1 field                               (always)
+    a     P1 field, blocked with chi per node    (only when evolving: by default kappa0 > 0;
+                                                  otherwise a = a0, a Constant, no unknown)
+    s     one global scalar (a fem.Constant wrapped in a ufl.variable, so that the s-column of
+          the Jacobian is ufl.diff of the integrands w.r.t. it)
+
+Residuals, with dx_v the vertex ("lumped") rule and dx_d a fixed Gauss rule:
+
+    R_chi[v] = int [(chi - chi_n)/dt - chi_source(s, chi, a)] v dx_v
+             + int D0 a^2 grad(a^3 chi) . grad(gdot_pl v / a^3) dx_d
+    R_a[v]   = int [(a - a_n)/dt - a_rate(s, chi, a)] v dx_v
+    R_s      = (s - s_n)/dt - s_rate(gdot, <gdot_pl>),   <gdot_pl> = int gdot_pl dx_v / int 1 dx_v
+
+The diffusion term of eq:chidot2, D0 gdot_pl/a^3 div(a^2 grad(a^3 chi)), is integrated by parts
+against w = gdot_pl v / a^3 with zero flux a^2 grad(a^3 chi) . n = 0 on the whole boundary.
+With the vertex rule each node of the a equation is exactly the 0-D grain-size law, the chi
+time and source terms are lumped (robust with the exponentially stiff source; chi stays
+positive), and the domain mean <gdot_pl> uses the same vertex rule as the chi source (so a
+spatially uniform state reproduces the 0-D problem exactly).  The diffusion term uses a fixed
+Gauss degree (default 2) so that UFL never estimates a huge degree from exp().  With D0 = 0 no
+diffusion integral is built at all.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from . import _compat, energy, laws
+from .mesh import y_axis
+from .params import Params, ParameterError
+
+DIFFUSION_DEGREE = 2
+
+
+def initial_chi(chibar: float, chip: float, k: float, L: float, y):
+    """Initial compactivity chi(y, 0) = chibar + chip sech(k y / L) (eq:x_init)."""
+    return chibar + chip / np.cosh(k * np.asarray(y) / L)
+
+
+def chi_rate_strong(P: Params, s, chi, a):
+    """Right-hand side of eq:chidot2 in strong form (for manufactured solutions):
+    chi_source + D0 gdot_pl / a^3 div(a^2 grad(a^3 chi)), all arguments UFL."""
+    g = laws.gdot_pl(P, s, chi, a)
+    rate = laws.chi_source(P, s, chi, a)
+    if P.D0 > 0:
+        rate = rate + g / a**3 * ufl.div(laws.diffusivity_chi(P, a) * ufl.grad(a**3 * chi))
+    return rate
+
+
+@dataclass(frozen=True)
+class Scales:
+    """Characteristic sizes used to make the Newton unknowns and residuals dimensionless."""
+    chi: float
+    a: float
+    s: float
+
+    @classmethod
+    def of(cls, P: Params):
+        return cls(chi=P.chi_hat0, a=P.a0, s=P.s0)
+
+
+class BandForms:
+    """The fields, constants and UFL forms of one backward Euler step on `mesh`.
+
+    P             Params
+    gdot          imposed strain rate (1/s)
+    evolve_a      a is an unknown (default: P.kappa0 > 0)
+    a_given       UFL expression for a when it is not evolved (default Constant a0)
+    evolve_s      s is an unknown (default True; False freezes s, e.g. for manufactured solutions)
+    chi_extra     UFL source added to the chi equation (manufactured solutions), vertex rule
+    diffusion_degree  Gauss degree of the diffusion integral
+
+    Attributes used by the solver and the problems: V, u, u_n (Functions on V), s, s_n, dt
+    (Constants), chi, a, gdot_pl (UFL, at the new state), F, J (field residual and Jacobian), and
+    when evolve_s: F_ds (dR_fields/ds, linear), G (int gdot_pl dx_v), G_du (linear), G_ds
+    (functional), volume (int 1 dx_v, allreduced).
+    """
+
+    def __init__(self, P: Params, mesh, gdot: float, *, evolve_a: bool | None = None,
+                 a_given=None, evolve_s: bool = True, chi_extra=None,
+                 diffusion_degree: int = DIFFUSION_DEGREE):
+        self.P, self.mesh, self.gdot = P, mesh, float(gdot)
+        self.comm = _compat.mesh_comm(mesh)
+        self.evolve_a = (P.kappa0 > 0) if evolve_a is None else bool(evolve_a)
+        if self.evolve_a and a_given is not None:
+            raise ParameterError("a_given only applies when a is not evolved")
+        if diffusion_degree < 1:
+            raise ParameterError(f"diffusion_degree = {diffusion_degree}: must be >= 1")
+        self.evolve_s = bool(evolve_s)
+        self.scales = Scales.of(P)
+        self.components = ("chi", "a") if self.evolve_a else ("chi",)
+        self.V = _compat.p1_space(mesh, len(self.components))
+        self.u = _compat.function(self.V, "u")
+        self.u_n = _compat.function(self.V, "u_n")
+        self.s = _compat.constant(mesh, 0.0)
+        self.s_n = _compat.constant(mesh, 0.0)
+        self.dt = _compat.constant(mesh, 1.0)
+        self.y = ufl.SpatialCoordinate(mesh)[y_axis(mesh)]
+
+        v = ufl.TestFunction(self.V)
+        if self.evolve_a:
+            chi, a, chi_n, a_n = self.u[0], self.u[1], self.u_n[0], self.u_n[1]
+            v_chi, v_a = v[0], v[1]
+        else:
+            chi, chi_n, v_chi = self.u, self.u_n, v
+            a = a_n = _compat.constant(mesh, P.a0) if a_given is None else a_given
+        self.chi, self.a, self.chi_n, self.a_n = chi, a, chi_n, a_n
+        self.dx_v = _compat.vertex_measure(mesh)
+        self.dx_d = _compat.gauss_measure(mesh, diffusion_degree)
+        dt = self.dt
+
+        # Residual integrands in terms of S = variable(s), so that d/ds is ufl.diff.
+        S = self.s_var = ufl.variable(self.s)
+        g = laws.gdot_pl(P, S, chi, a)
+        lumped = ((chi - chi_n) / dt - laws.chi_source(P, S, chi, a)) * v_chi
+        if chi_extra is not None:
+            lumped = lumped - chi_extra * v_chi
+        if self.evolve_a:
+            lumped = lumped + ((a - a_n) / dt - laws.a_rate(P, S, chi, a)) * v_a
+        diffusion = None
+        if P.D0 > 0:
+            diffusion = ufl.dot(laws.diffusivity_chi(P, a) * ufl.grad(a**3 * chi),
+                                ufl.grad(g * v_chi / a**3))
+        F = lumped * self.dx_v
+        if diffusion is not None:
+            F = F + diffusion * self.dx_d
+        self.F = F
+        self.J = ufl.derivative(F, self.u, ufl.TrialFunction(self.V))
+        if self.evolve_s:
+            F_ds = ufl.diff(lumped, S) * self.dx_v
+            if diffusion is not None:
+                F_ds = F_ds + ufl.diff(diffusion, S) * self.dx_d
+            self.F_ds = F_ds
+            self.G = g * self.dx_v
+            self.G_du = ufl.derivative(self.G, self.u, v)
+            self.G_ds = ufl.diff(g, S) * self.dx_v
+
+        # Plain (variable-free) expressions of the new state, for output and energy.
+        self.gdot_pl = laws.gdot_pl(P, self.s, chi, a)
+        self.mass = sum(v[i] for i in range(len(self.components))) * self.dx_v \
+            if self.evolve_a else v * self.dx_v
+        one = _compat.constant(mesh, 1.0)
+        self.volume = self.comm.allreduce(
+            _compat.assemble_scalar_local(_compat.form(one * self.dx_v)), op=MPI.SUM)
+
+    # --- the stress equation (a scalar; pieces assembled by the solver) -----------------------
+    def s_residual(self, mean_gdot_pl: float, s: float) -> float:
+        """R_s = (s - s_n)/dt - s_rate(gdot, <gdot_pl>) (eq:sdot2)."""
+        dt = _compat.constant_value(self.dt)
+        return (s - _compat.constant_value(self.s_n)) / dt - laws.s_rate(self.P, self.gdot,
+                                                                           mean_gdot_pl)
+
+    def ds_rate_dmean(self, mean_gdot_pl: float) -> float:
+        """d s_rate / d <gdot_pl> by a complex step (exact for the affine eq:sdot2)."""
+        h = 1e-20 * max(1.0, abs(mean_gdot_pl))
+        return float(np.imag(laws.s_rate(self.P, self.gdot, mean_gdot_pl + 1j * h)) / h)
+
+    # --- energy rates at the new state (Sec. VIII) --------------------------------------------
+    def energy_rate_forms(self) -> dict:
+        """{column: UFL functional int rate dx_v} with chidot = (chi - chi_n)/dt and
+        adot = (a - a_n)/dt, the increments of the step just taken."""
+        chidot = (self.chi - self.chi_n) / self.dt
+        adot = (self.a - self.a_n) / self.dt if self.evolve_a else 0.0
+        rates = energy.local_rates(self.P, self.s, self.chi, self.a, chidot, adot)
+        return {k: r * self.dx_v for k, r in rates.items()}
+
+    # --- output expressions (P1 by nodal evaluation) -----------------------------------------
+    def output_expressions(self) -> dict:
+        return {"chi": self.chi, "a": self.a, "gdot_pl": self.gdot_pl,
+                "Lambda": laws.Lambda(self.P, self.chi)}

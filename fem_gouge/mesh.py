@@ -1,0 +1,165 @@
+"""Meshes of the gouge layer: the graded interval [-L, L] (gmsh source meshes/interval.geo) and a
+user's gmsh .msh file.  Meshes are made (or read) by gmsh on rank 0 and distributed by dolfinx.
+
+    mesh = interval_mesh(comm, L=1.0, h_min=2e-3, h_max=2e-2, fine_width=0.3)
+    mesh = from_options(comm, scn.mesh)        # the scenario's [mesh] table (msh_file honoured)
+    mesh = read_msh(comm, "band.msh")
+
+The coordinate across the layer ("y") is the last geometric coordinate: x[0] on an interval,
+x[1] on a 2-D layer (see `y_axis`).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from . import _compat
+from .params import ParameterError
+
+MESH_DIR = Path(__file__).resolve().parent.parent / "meshes"
+INTERVAL_GEO = MESH_DIR / "interval.geo"
+
+
+def y_axis(mesh) -> int:
+    """Index of the coordinate across the layer: the last geometric one."""
+    return _compat.gdim(mesh) - 1
+
+
+def check_interval_options(L: float, h_min: float, h_max: float, fine_width: float):
+    """Raise ParameterError naming the offending [mesh] option."""
+    for name, value in (("L", L), ("h_min", h_min), ("h_max", h_max), ("fine_width", fine_width)):
+        if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+            raise ParameterError(f"{name} = {value!r}: must be a finite number > 0")
+    if h_min > h_max:
+        raise ParameterError(f"h_min = {h_min} must not exceed h_max = {h_max}")
+    if fine_width >= L:
+        raise ParameterError(f"fine_width = {fine_width} must be smaller than L = {L}")
+    if h_max > L:
+        raise ParameterError(f"h_max = {h_max} must not exceed L = {L}")
+    if 2.0 * L / h_min > 5e6:
+        raise ParameterError(f"h_min = {h_min}: more than 5e6 cells on [-L, L]; refuse")
+
+
+class _Gmsh:
+    """gmsh initialised quietly on this rank for the duration of a with-block."""
+
+    def __enter__(self):
+        import gmsh
+        self.gmsh = gmsh
+        is_initialized = getattr(gmsh, "isInitialized", None)   # gmsh >= 4.9
+        self.owner = not (is_initialized and is_initialized())
+        if self.owner:
+            gmsh.initialize(readConfigFiles=False)
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("fem_gouge")
+        return gmsh
+
+    def __exit__(self, *exc):
+        self.gmsh.model.remove()
+        if self.owner:
+            self.gmsh.finalize()
+
+
+def interval_mesh(comm=MPI.COMM_WORLD, L: float = 1.0, h_min: float = 2e-3, h_max: float = 2e-2,
+                  fine_width: float = 0.3, geo: Path = INTERVAL_GEO):
+    """Graded mesh of [-L, L] from meshes/interval.geo: h_min in |y| < fine_width, h_max far out,
+    y = 0 a vertex.  Made on rank 0, distributed over comm."""
+    check_interval_options(L, h_min, h_max, fine_width)
+    if not Path(geo).exists():
+        raise ParameterError(f"gmsh source {geo} not found (fem_gouge must run from its source tree "
+                             "or have meshes/ installed beside the package)")
+    ok, err = True, ""
+    if comm.rank == 0:
+        with _Gmsh() as gmsh:
+            for name, value in (("L", L), ("h_min", h_min), ("h_max", h_max),
+                                ("fine_width", fine_width)):
+                gmsh.onelab.setNumber(f"Parameters/{name}", [float(value)])
+            try:
+                gmsh.open(str(geo))
+                gmsh.model.mesh.generate(1)
+            except Exception as exc:  # gmsh raises a bare Exception
+                ok, err = False, f"gmsh failed on {geo}: {exc}"
+            ok, err = comm.bcast((ok, err), root=0)
+            if not ok:
+                raise ParameterError(err)
+            mesh, _, _ = _compat.model_to_mesh(gmsh.model, comm, 0, gdim=1)
+    else:
+        ok, err = comm.bcast((ok, err), root=0)
+        if not ok:
+            raise ParameterError(err)
+        mesh, _, _ = _compat.model_to_mesh(None, comm, 0, gdim=1)
+    return mesh
+
+
+def read_msh(comm, path, gdim: int | None = None):
+    """A user's gmsh .msh file (with physical groups on its cells), read on rank 0 and distributed.
+
+    gdim defaults to the highest dimension of the file's entities: 1 for a layer meshed as an
+    interval along x, 2 for a planar layer in the x-y plane.  A 1-D mesh must lie on the x axis
+    and a 2-D one in the x-y plane."""
+    path = Path(path)
+    if comm.rank != 0:
+        err, g = comm.bcast(None, root=0)
+        if err is not None:
+            raise ParameterError(err)
+        mesh, _, _ = _compat.model_to_mesh(None, comm, 0, gdim=g)
+        return mesh
+    with _Gmsh() as gmsh:
+        err, g = _inspect_msh(gmsh, path, gdim)
+        comm.bcast((err, g), root=0)
+        if err is not None:
+            raise ParameterError(err)
+        mesh, _, _ = _compat.model_to_mesh(gmsh.model, comm, 0, gdim=g)
+    return mesh
+
+
+def _inspect_msh(gmsh, path: Path, gdim):
+    """Merge the file into the current gmsh model; (error message or None, gdim)."""
+    if not path.exists():
+        return f"msh_file {path}: no such file", 0
+    try:
+        gmsh.merge(str(path))
+    except Exception as exc:  # gmsh raises a bare Exception
+        return f"msh_file {path}: gmsh cannot read it: {exc}", 0
+    tdim = max((d for d, _ in gmsh.model.getEntities()), default=0)
+    g = gdim or tdim
+    if tdim not in (1, 2):
+        return f"msh_file {path}: a {tdim}-D mesh; fem_gouge needs a 1-D or 2-D one", g
+    if tdim not in [d for d, _ in gmsh.model.getPhysicalGroups()]:
+        return (f"msh_file {path}: no physical group of dimension {tdim} (its cells); add e.g. "
+                "'Physical Curve(1) = {...};' for an interval"), g
+    _, x, _ = gmsh.model.mesh.getNodes()
+    x = np.asarray(x).reshape(-1, 3)
+    if np.abs(x[:, g:]).max(initial=0.0) > 1e-12 * max(1.0, np.abs(x).max()):
+        return (f"msh_file {path}: nodes leave the {'x axis' if g == 1 else 'x-y plane'} "
+                f"(gdim = {g})"), g
+    return None, g
+
+
+def from_options(comm, opts):
+    """The mesh of a scenario's [mesh] table (MeshOptions): its msh_file, or the graded interval."""
+    if opts.msh_file:
+        mesh = read_msh(comm, opts.msh_file)
+        lo, hi = y_extent(mesh)
+        tol = 1e-9 * opts.L
+        if abs(lo + opts.L) > tol or abs(hi - opts.L) > tol:
+            raise ParameterError(f"msh_file {opts.msh_file}: spans y in [{lo:g}, {hi:g}], but "
+                                 f"L = {opts.L:g} asks for [-L, L]")
+        return mesh
+    return interval_mesh(comm, opts.L, opts.h_min, opts.h_max, opts.fine_width)
+
+
+def y_extent(mesh):
+    """(min y, max y) over the whole mesh (collective)."""
+    y = mesh.geometry.x[:, y_axis(mesh)]
+    comm = _compat.mesh_comm(mesh)
+    lo = comm.allreduce(float(y.min()) if y.size else np.inf, op=MPI.MIN)
+    hi = comm.allreduce(float(y.max()) if y.size else -np.inf, op=MPI.MAX)
+    return lo, hi
+
+
+def cell_sizes(mesh) -> np.ndarray:
+    """Local cell diameters (for reports)."""
+    return _compat.cell_diameters(mesh)

@@ -1,0 +1,127 @@
+"""PNG figures of a run, in the layout of the paper's Figs. 2-10 (matplotlib, off screen)."""
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+MPA = 1e-6
+
+
+def _per_strain(series, column):
+    """d(column)/d(strain) between consecutive rows, at the rows' midpoints."""
+    g = np.asarray(series["strain"])
+    e = np.asarray(series[column])
+    dg = np.diff(g)
+    ok = dg > 0
+    return 0.5 * (g[1:] + g[:-1])[ok], (np.diff(e)[ok] / dg[ok])
+
+
+def stress_strain(ax, curves: dict):
+    """Fig. 2: stress against strain, one curve per label."""
+    for label, series in curves.items():
+        ax.plot(series["strain"], np.asarray(series["stress"]) * MPA, label=label)
+    ax.set_xlabel("shear strain $\\gamma = \\dot\\gamma t$")
+    ax.set_ylabel("shear stress $s$ (MPa)")
+    ax.legend()
+
+
+def energy_partition(ax, series):
+    """Fig. 3: stress, and plastic work, compaction and fracture per unit strain."""
+    g, plastic = _per_strain(series, "plastic_work")
+    _, compaction = _per_strain(series, "compaction_work")
+    _, fracture = _per_strain(series, "fracture_energy")
+    ax.plot(series["strain"], np.asarray(series["stress"]) * MPA, "r-", label="$s$")
+    ax.plot(g, plastic * MPA, "m-", lw=1, label="$s\\dot\\gamma^{pl}/\\dot\\gamma$")
+    ax.plot(g, compaction * MPA, "b--", label="$p\\dot V/(V_0\\dot\\gamma)$")
+    ax.plot(g, (compaction + fracture) * MPA, "-.", color="orange",
+            label="$(p\\dot V + \\dot U_G)/(V_0\\dot\\gamma)$")
+    ax.fill_between(g, compaction * MPA, (compaction + fracture) * MPA, color="orange", alpha=0.3,
+                    label="fracture energy")
+    ax.fill_between(g, (compaction + fracture) * MPA, plastic * MPA, color="cyan", alpha=0.3,
+                    label="heat")
+    ax.set_xlabel("shear strain")
+    ax.set_ylabel("MPa (energy per unit volume per unit strain)")
+    ax.legend(fontsize=7)
+
+
+def grain_size(ax, curves: dict, column="a"):
+    """Fig. 4: grain size against strain."""
+    for label, series in curves.items():
+        ax.semilogy(series["strain"], np.asarray(series[column]) * 1e6, label=label)
+    ax.set_xlabel("shear strain")
+    ax.set_ylabel("grain size $a$ ($\\mu$m)")
+    ax.legend()
+
+
+def read_profiles(directory: Path) -> dict:
+    """{strain: {column: array}} from profiles/strain_<value>.csv."""
+    profiles = {}
+    for path in sorted(Path(directory).glob("strain_*.csv")):
+        with open(path) as f:
+            rows = list(csv.reader(f))
+        cols = rows[0]
+        data = np.array(rows[1:], dtype=float)
+        profiles[float(path.stem.split("_", 1)[1])] = {c: data[:, i] for i, c in enumerate(cols)}
+    return dict(sorted(profiles.items()))
+
+
+def profile_panels(axes, profiles: dict, title=""):
+    """Figs. 5-10: gdot_pl, a and chi across the layer at several strains."""
+    for strain, p in profiles.items():
+        axes[0].plot(p["y"], p["gdot_pl"], label=f"$\\gamma$ = {strain:g}")
+        axes[1].semilogy(p["y"], p["a"] * 1e6)
+        axes[2].plot(p["y"], p["chi"])
+    for ax, label in zip(axes, ("$\\dot\\gamma^{pl}$ (1/s)", "$a$ ($\\mu$m)", "$\\chi$")):
+        ax.set_xlabel("$y$ (m)")
+        ax.set_ylabel(label)
+    axes[0].legend(fontsize=7)
+    if title:
+        axes[0].set_title(title)
+
+
+def plot_run(scn, series: dict, directory: Path, companions: dict | None = None) -> list[Path]:
+    """The PNG figures of one run, into directory; returns their paths."""
+    directory = Path(directory)
+    paths = []
+    me = "with breakage" if scn.params.kappa0 > 0 else "no breakage"
+    curves = {f"{scn.name} ({me})": series, **(companions or {})}
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    stress_strain(ax, curves)
+    ax.set_title(f"Fig. 2: {scn.name}, $\\dot\\gamma$ = {scn.loading.gdot:g}/s")
+    paths.append(_save(fig, directory / "stress_strain.png"))
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    energy_partition(ax, series)
+    ax.set_title(f"Fig. 3: energy partition, {scn.name}")
+    paths.append(_save(fig, directory / "energy.png"))
+
+    a_column = "a" if "a" in series else "a_center"
+    fig, ax = plt.subplots(figsize=(6, 4))
+    grain_size(ax, {k: v for k, v in curves.items() if a_column in v}, a_column)
+    if "a_edge" in series:
+        ax.semilogy(series["strain"], np.asarray(series["a_edge"]) * 1e6, "--", label="a at y = L")
+        ax.legend()
+    ax.set_title(f"Fig. 4: grain size, {scn.name}")
+    paths.append(_save(fig, directory / "grain_size.png"))
+
+    profiles = read_profiles(directory / "profiles")
+    if profiles:
+        fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+        profile_panels(axes, profiles, title=f"{scn.name} ({me})")
+        paths.append(_save(fig, directory / "profiles.png"))
+    return paths
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,121 @@
+"""The homogeneous (0-D) problem: s(t), chi(t), a(t), no mesh.
+
+    ds/dt   = G (gdot - gdot_pl)                (eq:sdot)
+    dchi/dt = chi_source(s, chi, a)             (eq:chidot)
+    da/dt   = a_rate(s, chi, a)                 (eq:adot1), only when kappa0 > 0
+
+Each backward Euler step is solved by Newton's method with the exact Jacobian, computed by
+complex-step differentiation of the laws (exact to round-off, no truncation error).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import energy, laws
+from .scenario import Scenario
+
+
+A_ROUNDOFF = 1e-12   # a may not grow by more than round-off in a step (eq:adot3 has da/dt <= 0)
+
+
+class PointProblem:
+    """Backward Euler steps of the homogeneous equations, in the stepping protocol."""
+
+    comm = None
+
+    def __init__(self, scn: Scenario):
+        self.P = scn.params
+        self.gdot = scn.loading.gdot
+        self.breakage = self.P.kappa0 > 0.0
+        self.newton_rtol = scn.solver.newton_rtol
+        self.newton_max_it = scn.solver.newton_max_it
+        u0 = [scn.loading.s_init, scn.initial.chibar] + ([self.P.a0] if self.breakage else [])
+        self.u = np.array(u0, dtype=float)
+        self._trial = None
+        self._newton_atol = np.array([1e-6 * self.P.s0, 1e-8] + ([1e-8 * self.P.a0] if self.breakage else []))
+        self.budget = energy.EnergyBudget()
+
+    # --- unknowns -----------------------------------------------------------------------------
+    def unpack(self, u):
+        s, chi = u[0], u[1]
+        a = u[2] if self.breakage else self.P.a0
+        return s, chi, a
+
+    def rhs(self, u):
+        """f(u) of du/dt = f(u); works on complex u for the complex-step Jacobian."""
+        s, chi, a = self.unpack(u)
+        g = laws.gdot_pl(self.P, s, chi, a)
+        rates = [laws.s_rate(self.P, self.gdot, g), laws.chi_source(self.P, s, chi, a)]
+        if self.breakage:
+            rates.append(laws.a_rate(self.P, s, chi, a))
+        return np.array(rates)
+
+    def jacobian(self, u):
+        """df/du by complex step: Im f(u + i h e_j) / h."""
+        n = u.size
+        J = np.empty((n, n))
+        for j in range(n):
+            h = 1e-30 * max(abs(u[j]), 1e-300)
+            up = u.astype(complex)
+            up[j] += 1j * h
+            J[:, j] = np.imag(self.rhs(up)) / h
+        return J
+
+    # --- stepping protocol --------------------------------------------------------------------
+    def state(self):
+        return self.u.copy()
+
+    def magnitude(self, u):
+        """Error scale per entry: |s| (floor 1e-3 s0), chi^2 (error in 1/chi), a."""
+        m = np.abs(u)
+        m[0] = max(m[0], 1e-3 * self.P.s0)
+        m[1] = m[1] ** 2
+        return m
+
+    def trial_state(self):
+        return self._trial.copy()
+
+    def try_step(self, t, h, base=None):
+        """Newton on F(u) = u - base - h f(u) = 0 from the accepted state; ok=False if it fails."""
+        u_old = self.u
+        base = u_old if base is None else base
+        u = u_old.copy()
+        eye = np.eye(u.size)
+        for it in range(1, self.newton_max_it + 1):
+            F = u - base - h * self.rhs(u)
+            du = np.linalg.solve(eye - h * self.jacobian(u), -F)
+            # keep chi and a positive: shorten the Newton step if it would cross zero
+            lam = 1.0
+            while np.any(u[1:] + lam * du[1:] <= 0.0) and lam > 1e-4:
+                lam *= 0.5
+            u = u + lam * du
+            if not np.all(np.isfinite(u)):
+                return False, it, "Newton produced a non-finite state"
+            if lam == 1.0 and np.all(abs(du) <= self.newton_rtol * (abs(u) + self._newton_atol)):
+                break
+        else:
+            return False, self.newton_max_it, f"Newton did not converge in {self.newton_max_it} iterations"
+        if u[1] <= 0.0 or (self.breakage and (u[2] <= 0.0 or u[2] > u_old[2] * (1 + A_ROUNDOFF))):
+            return False, it, "chi or a left its admissible range (chi > 0, 0 < a <= a_old)"
+        self._trial, self._trial_rate = u, (u - base) / h
+        return True, it, ""
+
+    def accept(self, dt):
+        """Make the trial state current and add the step's energy (rates at the new state)."""
+        s, chi, a = self.unpack(self._trial)
+        _, chidot, adot = self.unpack(self._trial_rate)
+        self.budget.add(dt, energy.local_rates(self.P, s, chi, a, chidot,
+                                               adot if self.breakage else 0.0))
+        self.u = self._trial
+
+    # --- output -------------------------------------------------------------------------------
+    series_columns = ("stress", "chi", "a", "gdot_pl") + energy.ENERGY_COLUMNS
+
+    def series_row(self) -> dict:
+        s, chi, a = self.unpack(self.u)
+        row = dict(stress=s, chi=chi, a=a, gdot_pl=laws.gdot_pl(self.P, s, chi, a))
+        row.update(self.budget.as_dict())
+        return row
+
+    def stats(self) -> dict:
+        return {"unknowns": int(self.u.size)}
