@@ -37,6 +37,20 @@ the two outermost cells (second order), averaged over the two edges.
 Band width.  Full width of {y : gdot_pl(y) > max gdot_pl / 2} for the piecewise linear interpolant
 through the cell centres (extended constant to y = +-L); NaN when gdot_pl = 0 everywhere.
 
+Measured (2 cores, BDF, atol = rtol/100, to strain 0.5; errors against n = 1600 at rtol 1e-10;
+stress error = max |s - s_ref| / max s_ref over the series, a_c = a(y = 0) at strain 0.3):
+
+    scenario           n    rtol   wall   stress err  a_c err
+    disorder-limited   200  1e-6   0.7 s  1.8e-4      1.4e-4
+                       400  1e-8   1.7 s  3.0e-6      7.6e-5
+                       800  1e-8   2.2 s  2.7e-6      1.2e-5
+    diffusion-limited  200  1e-6   0.5 s  2.6e-5      5.5e-6
+                       400  1e-8   0.7 s  5.6e-7      2.1e-5
+                       800  1e-8   1.0 s  2.8e-7      2.8e-6
+a_c converges at order 2.00 in n (rtol 1e-10); at rtol 1e-6 the time error dominates.  At the
+paper's D0 = 1 (a ~ 1e-4 m, L = 1 m) the diffusion term changes the stress by ~1e-8 only:
+tests that need diffusion to matter raise D0 (e.g. 1e7).
+
 CLI: ``python -m fem_gouge.reference disorder-limited --n-cells 400 --out ref.json``.
 """
 from __future__ import annotations
