@@ -1,12 +1,13 @@
 """Energy budget per unit volume (Sec. VIII, eq:first_law).
 
-Rates are evaluated at the end of each backward Euler step, with the same increments the step
-took (chidot = dchi/dt, adot = da/dt), and integrated with the same rule, so that
-plastic work = fracture energy + compaction work + heat holds step by step.
+Rates are evaluated at the end of each time step with the time derivatives the step used
+(udot = (u - base)/h, see stepping.py), and integrated over time by the trapezoidal rule
+(second order, like BDF2); heat is the remainder of the first law in every rate, so
+plastic work = fracture energy + compaction work + heat holds to round-off.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, asdict
+from dataclasses import dataclass, field
 
 from . import laws
 from .params import Params
@@ -25,16 +26,17 @@ def local_rates(P: Params, s, chi, a, chidot, adot) -> dict:
 
 @dataclass
 class EnergyBudget:
-    """Cumulative energies per unit volume (J/m^3), domain-averaged where space is resolved."""
-    plastic_work: float = 0.0
-    fracture_energy: float = 0.0
-    compaction_work: float = 0.0
-    heat: float = 0.0
+    """Cumulative energies per unit volume (J/m^3), domain-averaged where space is resolved.
+    Rates start at zero: the paper's runs start below yield, where nothing flows."""
+    totals: dict = field(default_factory=lambda: dict.fromkeys(ENERGY_COLUMNS, 0.0))
+    last_rates: dict = field(default_factory=lambda: dict.fromkeys(ENERGY_COLUMNS, 0.0))
 
     def add(self, dt: float, rates: dict):
-        """Add one step's (domain-averaged) rates, as returned by local_rates, times dt."""
+        """Add one step, given the (domain-averaged) rates at its end, as from local_rates."""
         for name in ENERGY_COLUMNS:
-            setattr(self, name, getattr(self, name) + dt * float(rates[name]))
+            new = float(rates[name])
+            self.totals[name] += 0.5 * dt * (self.last_rates[name] + new)
+            self.last_rates[name] = new
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        return dict(self.totals)

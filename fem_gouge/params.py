@@ -100,6 +100,15 @@ def check_value(f: dataclasses.Field, value):
         if not isinstance(value, str):
             raise ParameterError(f"{name} = {value!r}: expected a string")
         return
+    if str(f.type) == "bool":
+        if not isinstance(value, bool):
+            raise ParameterError(f"{name} = {value!r}: expected true or false")
+        return
+    if str(f.type) == "tuple":
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                   and v > 0 for v in value):
+            raise ParameterError(f"{name} = {value!r}: expected a list of positive numbers")
+        return
     wants_int = str(f.type) == "int"
     if isinstance(value, bool) or not isinstance(value, int if wants_int else (int, float)):
         raise ParameterError(f"{name} = {value!r}: expected {'an integer' if wants_int else 'a number'}")

@@ -1,0 +1,26 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FEM_GOUGE = Path(sys.executable).with_name("fem-gouge")
+
+
+@pytest.fixture
+def cli(tmp_path):
+    """Run the fem-gouge console script in tmp_path; returns the CompletedProcess."""
+    def call(*args, timeout=600):
+        return subprocess.run([str(FEM_GOUGE), *map(str, args)], cwd=tmp_path, capture_output=True,
+                              text=True, timeout=timeout)
+    return call
+
+
+def mpirun(n, *args, timeout=900):
+    """Run `python args...` under mpirun with n ranks (root allowed)."""
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    return subprocess.run(["mpirun", "-n", str(n), sys.executable, *map(str, args)], env=env,
+                          capture_output=True, text=True, timeout=timeout, cwd=ROOT)
