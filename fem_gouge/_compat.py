@@ -127,9 +127,17 @@ def form(a, jit_params: dict | None = None):
 
 
 def vertex_measure(mesh):
-    """dx with the vertex (nodal, 'lumped') quadrature rule."""
-    return ufl.Measure("dx", domain=mesh,
-                       metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+    """dx with the vertex (nodal, 'lumped') quadrature rule.
+
+    FFCx 0.5.0 breaks the built-in "vertex" rule on intervals (representation.py returns the
+    interval's points instead of assigning them), so on intervals the same trapezoidal rule is
+    given as a custom rule; triangles and tetrahedra use "vertex"."""
+    if mesh.ufl_cell().cellname() == "interval":
+        md = {"quadrature_rule": "custom", "quadrature_degree": 1,
+              "quadrature_points": ((0.0,), (1.0,)), "quadrature_weights": (0.5, 0.5)}
+    else:
+        md = {"quadrature_rule": "vertex", "quadrature_degree": 1}
+    return ufl.Measure("dx", domain=mesh, metadata=md)
 
 
 def gauss_measure(mesh, degree: int):

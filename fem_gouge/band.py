@@ -1,0 +1,280 @@
+"""The 1-D shear band problem (Sec. IX): chi(y, t), a(y, t) on [-L, L] and the uniform stress s(t),
+stepped by fem_gouge.stepping.AdaptiveStepper (backward Euler or BDF2).
+
+    scn = scenario.load("disorder-limited")
+    prob = BandProblem(scn)                       # comm=MPI.COMM_WORLD
+    stepper = AdaptiveStepper(prob, runner.stepper_options(scn))
+    stepper.run(scn.loading.end_strain / scn.loading.gdot,
+                on_step=lambda info: rows.append(prob.series_row()))
+
+BandProblem implements the stepping protocol (comm, state, magnitude, try_step(t, h, base),
+trial_state, accept(dt)) and offers series_columns, series_row(), profile(), field_writer(path)
+and stats().  State layout: the locally owned field entries (chi, or chi and a interleaved per
+node), then s on the last rank only.  The forms (fem_gouge.forms) and the Newton solver
+(fem_gouge.solver) are dimension independent; the profile, the point values and the widths here
+assume a 1-D mesh (y = the coordinate).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from mpi4py import MPI
+
+from . import _compat
+from . import mesh as mesh_mod
+from .energy import ENERGY_COLUMNS, EnergyBudget
+from .forms import BandForms, initial_chi
+from .params import ParameterError
+from .solver import BorderedSolver, NewtonOptions
+
+S_MAGNITUDE_FLOOR = 1e-3   # times s0: |s| below it is measured against this floor
+A_INCREASE_SLACK = 1e-12   # relative rounding allowed before "a increased" rejects a step
+
+OUTPUT_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda")
+SERIES_COLUMNS = ("stress", "chi_center", "a_center", "gdot_pl_center", "a_edge", "mean_gdot_pl",
+                  "band_width", "comminuted_width") + ENERGY_COLUMNS
+
+
+def level_set_width(y: np.ndarray, f: np.ndarray, level: float, above: bool = True) -> float:
+    """Measure of {y : f_h(y) > level} (above) or {f_h < level}, f_h the piecewise linear
+    interpolant of the nodal values f at the sorted nodes y."""
+    g = (f - level) if above else (level - f)
+    if y.size < 2:
+        return 0.0
+    g0, g1, length = g[:-1], g[1:], np.diff(y)
+    width = np.where((g0 > 0) & (g1 > 0), length, 0.0)
+    one = (g0 > 0) ^ (g1 > 0)
+    gp, gn = np.maximum(g0, g1), np.minimum(g0, g1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        width = width + np.where(one, length * gp / (gp - gn), 0.0)
+    return float(width.sum())
+
+
+class BandProblem:
+    """The band problem of a Scenario on its mesh (or on `mesh` if given).
+
+    forms.u / forms.s hold the Newton iterate (the trial state after a successful try_step),
+    forms.u_n / forms.s_n the base of the step (the accepted state for backward Euler, the
+    BDF2 combination otherwise) and forms.dt its h; the accepted state is kept apart."""
+
+    series_columns = SERIES_COLUMNS
+
+    def __init__(self, scn, comm=MPI.COMM_WORLD, mesh=None):
+        if scn.kind not in ("band", "layer"):
+            raise ParameterError(f"scenario {scn.name!r} has kind {scn.kind!r}; BandProblem "
+                                 "needs kind = 'band'")
+        self.scn, self.P, self.comm = scn, scn.params, comm
+        self.mesh = mesh if mesh is not None else mesh_mod.from_options(comm, scn.mesh)
+        self.L = scn.mesh.L
+        self.forms = fm = BandForms(self.P, self.mesh, scn.loading.gdot)
+        self.solver = BorderedSolver(fm, NewtonOptions.from_solver_options(scn.solver))
+        self.bs = _compat.block_size(fm.V)
+        self.n_f = self.solver.n_f
+        self.owns_s = bool(self.solver.n_s)
+
+        # initial state: eq:x_init, a = a0, s = s_init
+        y = _compat.dof_coordinates(fm.V)[:, mesh_mod.y_axis(self.mesh)]
+        ini = scn.initial
+        u = _compat.values(fm.u)
+        u[0::self.bs] = initial_chi(ini.chibar, ini.chip, ini.k, self.L, y)
+        if fm.evolve_a:
+            u[1::self.bs] = self.P.a0
+        _compat.values(fm.u_n)[:] = u
+        _compat.set_constant(fm.s, scn.loading.s_init)
+        _compat.set_constant(fm.s_n, scn.loading.s_init)
+        self._u_acc = u.copy()               # accepted state: all local entries incl. ghosts
+        self._s_acc = float(scn.loading.s_init)
+        self.t = 0.0
+        self._trial = None                   # (t_new, dt) of the last successful try_step
+        self.energy = EnergyBudget()
+        self._energy_forms = {k: _compat.form(f) for k, f in fm.energy_rate_forms().items()}
+        self._mean_form = _compat.form(fm.gdot_pl * fm.dx_v)
+
+        # output: scalar P1 functions by nodal evaluation
+        self.Q = _compat.p1_space(self.mesh, 1)
+        self.fields = {name: _compat.function(self.Q, name) for name in OUTPUT_FIELDS}
+        self._exprs = {}
+        for name, expr in fm.output_expressions().items():
+            if expr.ufl_domain() is None:          # a = a0, a Constant
+                _compat.values(self.fields[name])[:] = self.P.a0
+            else:
+                self._exprs[name] = _compat.expression(expr, self.Q)
+        self._n_q = _compat.owned_nodes(self.Q)
+        self._y_q = _compat.dof_coordinates(self.Q)[:self._n_q, mesh_mod.y_axis(self.mesh)]
+        self._update_fields()
+        self.rejections = {}
+
+    # --- stepping protocol ---------------------------------------------------------------------
+    def _pack(self, u_all: np.ndarray, s: float) -> np.ndarray:
+        parts = [u_all[:self.n_f]]
+        if self.owns_s:
+            parts.append([s])
+        return np.concatenate(parts)
+
+    def state(self) -> np.ndarray:
+        return self._pack(self._u_acc, self._s_acc)
+
+    def trial_state(self) -> np.ndarray:
+        return self._pack(_compat.values(self.forms.u), _compat.constant_value(self.forms.s))
+
+    def magnitude(self, u: np.ndarray) -> np.ndarray:
+        """Error scale per entry: chi^2 for chi (gdot_pl ~ exp(-1/chi): the error in 1/chi), |a|,
+        and |s| with a floor of 1e-3 s0 -- as fem_gouge.point.PointProblem."""
+        m = np.abs(np.asarray(u, dtype=float)).copy()
+        m[:self.n_f:self.bs] = m[:self.n_f:self.bs] ** 2
+        if self.owns_s:
+            m[self.n_f] = max(m[self.n_f], S_MAGNITUDE_FLOOR * self.P.s0)
+        return m
+
+    def _set_base(self, base):
+        """forms.u_n, forms.s_n <- the base of the step (owned entries + s on the last rank)."""
+        fm = self.forms
+        if base is None:
+            _compat.values(fm.u_n)[:] = self._u_acc
+            _compat.set_constant(fm.s_n, self._s_acc)
+            return
+        base = np.asarray(base, dtype=float)
+        _compat.values(fm.u_n)[:self.n_f] = base[:self.n_f]
+        _compat.scatter_forward(fm.u_n)
+        s = base[self.n_f] if self.owns_s else None
+        _compat.set_constant(fm.s_n, self.comm.bcast(s, root=self.solver.owner))
+
+    def _restore(self):
+        fm = self.forms
+        _compat.values(fm.u)[:] = self._u_acc
+        _compat.set_constant(fm.s, self._s_acc)
+
+    def try_step(self, t: float, h: float, base=None):
+        """Solve (u - base)/h = f(u) by Newton from the accepted state (base None: the accepted
+        state, i.e. a backward Euler step of length h)."""
+        self._trial = None
+        self._set_base(base)
+        self._restore()                       # initial guess: the accepted state
+        _compat.set_constant(self.forms.dt, h)
+        ok, its, reason = self.solver.solve()
+        if ok:
+            reason = self._check_trial()
+            ok = reason == ""
+        if not ok:
+            key = reason.split(" (")[0]
+            self.rejections[key] = self.rejections.get(key, 0) + 1
+            self._restore()
+            return False, its, reason
+        self._trial = t
+        return True, its, ""
+
+    def _check_trial(self) -> str:
+        """'' if the trial state is admissible, else why not (collective)."""
+        fm = self.forms
+        u = _compat.values(fm.u)[:self.n_f]
+        u_old = self._u_acc[:self.n_f]
+        s = _compat.constant_value(fm.s)
+        flags = [not (np.all(np.isfinite(u)) and math.isfinite(s)),
+                 bool(np.any(u[0::self.bs] <= 0))]
+        if fm.evolve_a:
+            a, a_old = u[1::self.bs], u_old[1::self.bs]
+            flags += [bool(np.any(a <= 0)), bool(np.any(a > a_old * (1 + A_INCREASE_SLACK)))]
+        else:
+            flags += [False, False]
+        flags = self.comm.allreduce(np.array(flags, dtype=np.int32), op=MPI.MAX)
+        for flag, why in zip(flags, ("non-finite state", "chi <= 0", "a <= 0",
+                                     "a increased (a must be non-increasing)")):
+            if flag:
+                return why
+        return ""
+
+    def accept(self, dt: float):
+        """Make the trial state the accepted one; add the step's energy, with the rates at the
+        new state and the step's time derivatives (u - base)/h, times dt."""
+        if self._trial is None:
+            raise RuntimeError("accept() without a successful try_step()")
+        fm = self.forms
+        rates = {k: self._domain_mean(f) for k, f in self._energy_forms.items()}
+        self.energy.add(dt, rates)
+        self._u_acc = _compat.values(fm.u).copy()
+        self._s_acc = _compat.constant_value(fm.s)
+        self._update_fields()
+        ps = _compat.values(self.fields["plastic_strain"])
+        ps += dt * _compat.values(self.fields["gdot_pl"])
+        self.t += dt
+        self._trial = None
+
+    # --- derived quantities ---------------------------------------------------------------------
+    def _domain_mean(self, compiled_form) -> float:
+        return self.comm.allreduce(_compat.assemble_scalar_local(compiled_form), op=MPI.SUM) \
+            / self.forms.volume
+
+    def _update_fields(self):
+        for name, ex in self._exprs.items():
+            _compat.interpolate(self.fields[name], ex)
+
+    @property
+    def stress(self) -> float:
+        return self._s_acc
+
+    def _gathered(self, names=("chi", "a", "gdot_pl")) -> dict:
+        """Nodal arrays of the accepted state sorted by y, on every rank."""
+        local = np.vstack([self._y_q] + [_compat.values(self.fields[n])[:self._n_q]
+                                         for n in names])
+        allv = np.hstack(self.comm.allgather(local))
+        order = np.argsort(allv[0], kind="stable")
+        out = {"y": allv[0][order]}
+        out.update({n: allv[i + 1][order] for i, n in enumerate(names)})
+        return out
+
+    def series_row(self) -> dict:
+        """One row of the time series for the accepted state (collective; valid on every rank)."""
+        g = self._gathered()
+        y = g["y"]
+        i0 = int(np.argmin(np.abs(y)))
+        iL = int(np.argmin(np.abs(y - self.L)))
+        gmax = float(g["gdot_pl"].max())
+        row = dict(
+            stress=self.stress,
+            chi_center=float(g["chi"][i0]),
+            a_center=float(g["a"][i0]),
+            gdot_pl_center=float(g["gdot_pl"][i0]),
+            a_edge=float(g["a"][iL]),
+            mean_gdot_pl=self._domain_mean(self._mean_form),
+            band_width=level_set_width(y, g["gdot_pl"], 0.5 * gmax) if gmax > 0 else 0.0,
+            comminuted_width=level_set_width(y, g["a"], 0.5 * self.P.a0, above=False),
+        )
+        row.update(self.energy.as_dict())
+        return row
+
+    def profile(self) -> dict:
+        """y, chi, a, gdot_pl (and plastic_strain, Lambda) at the nodes, sorted by y (every rank)."""
+        return self._gathered(("chi", "a", "gdot_pl", "plastic_strain", "Lambda"))
+
+    def field_writer(self, path):
+        return FieldWriter(self, path)
+
+    def stats(self) -> dict:
+        return dict(snes_iterations=self.solver.total_its,
+                    linear_solves=self.solver.total_linear,
+                    cells=_compat.num_cells_global(self.mesh),
+                    nodes=_compat.global_nodes(self.forms.V),
+                    dofs=self.solver.N,
+                    rejections=dict(self.rejections))
+
+
+class FieldWriter:
+    """XDMF time series of the P1 fields chi, a, gdot_pl, plastic_strain, Lambda."""
+
+    def __init__(self, problem: BandProblem, path):
+        self.problem = problem
+        self._xdmf = _compat.XDMFWriter(problem.comm, path, problem.mesh)
+
+    def write(self, t: float):
+        for name in OUTPUT_FIELDS:
+            self._xdmf.write_function(self.problem.fields[name], t)
+
+    def close(self):
+        self._xdmf.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,294 @@
+"""One implicit Euler step of the band problem: a PETSc SNES on the bordered system
+
+        [ J_ff  J_fs ] [du]     [R_f]        f = the P1 fields (chi, and a when it evolves)
+        [ J_sf  J_ss ] [ds] = - [R_s]        s = the uniform stress (one global unknown)
+
+with the exact Jacobian: J_ff = ufl.derivative of the field residual, J_fs = ufl.diff of its
+integrands w.r.t. ufl.variable(s), J_sf = -(ds_rate/d<g>)/|Omega| * ufl.derivative of
+int gdot_pl dx_v, and the corner J_ss = 1/dt - (ds_rate/d<g>)/|Omega| int dgdot_pl/ds dx_v.
+
+Why one monolithic AIJ matrix factored by MUMPS (and not a Schur/bordering elimination):
+* it is one exact Newton step per iteration with one factorisation and one solve; bordering
+  needs two solves against J_ff and an extra scalar division, and loses accuracy when the
+  Schur complement J_ss - J_sf J_ff^-1 J_fs is small (which is exactly the stress peak);
+* PETSc sees the whole Jacobian, so -snes_test_jacobian, -ksp_view etc. work, and the later
+  'krylov' option is a PCFIELDSPLIT over the two index sets kept here (fields, s);
+* the dense border (one row and one column) costs MUMPS nothing worth mentioning: its ordering
+  eliminates the dense node last.
+The global numbering is dolfinx's for the fields (blocked per node) and N_f for s, owned by the
+last rank, so no renumbering is needed; the field block is copied row-wise (CSR) from the
+dolfinx matrix into the bordered matrix, whose sparsity is fixed once.
+
+Scaling.  Newton runs on dimensionless unknowns x = u / scale (chi/chi_hat0, a/a0, s/s0) and
+dimensionless residuals dt R_i / (w_i scale_i) (w_i = lumped mass of node i; for s: dt R_s/s0),
+i.e. each row is "increment minus dt times rate" in units of its own unknown.  This diagonal
+scaling does not change the Newton iterates; it makes the SNES norms (rtol on the residual,
+the line search merit) weigh chi, a and s alike instead of being dominated by s in Pa.
+
+Line search: 'bt' (backtracking), because the chi source is exponentially stiff: a full Newton
+step from the previous state may overshoot (chi < 0 makes exp(-1/chi) overflow); bt takes the
+full step whenever it decreases the residual, so quadratic convergence is kept near the
+solution, and it backs off on Inf/NaN residuals.  The residual is set to Inf at trial points
+with chi <= 0 or a <= 0.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from . import _compat
+from .params import ParameterError
+
+
+@dataclass(frozen=True)
+class NewtonOptions:
+    rtol: float = 1e-10          # relative residual reduction
+    atol: float = 1e-13          # absolute floor on the dimensionless residual 2-norm
+    max_it: int = 30
+    linear_solver: str = "lu"    # 'lu' (MUMPS); 'krylov' is reserved for the 2-D layer
+    line_search: str = "bt"
+
+    @classmethod
+    def from_solver_options(cls, so):
+        """From a scenario's [solver] table (SolverOptions)."""
+        return cls(rtol=so.newton_rtol, max_it=so.newton_max_it, linear_solver=so.linear_solver)
+
+
+class StepFailed(Exception):
+    pass
+
+
+class BorderedSolver:
+    """Newton (PETSc SNES) for one backward Euler step of a BandForms system."""
+
+    def __init__(self, forms, options: NewtonOptions = NewtonOptions()):
+        if options.linear_solver == "krylov":
+            raise NotImplementedError(
+                "linear_solver = 'krylov' is not implemented yet (planned: GMRES with a "
+                "PCFIELDSPLIT over (fields, s) and hypre on the field block); use 'lu'")
+        if options.linear_solver != "lu":
+            raise ParameterError(f"linear_solver = {options.linear_solver!r}: expected 'lu' or "
+                                 "'krylov'")
+        if options.line_search not in ("bt", "basic"):
+            raise ParameterError(f"line_search = {options.line_search!r}: expected bt or basic")
+        self.forms, self.options = forms, options
+        fm = forms
+        self.comm = fm.comm
+        self.rank, self.size = self.comm.rank, self.comm.size
+        self.owner = self.size - 1           # rank owning s: the last one, after all fields
+        V = fm.V
+        self.bs = _compat.block_size(V)
+        self.n_f = _compat.owned_nodes(V) * self.bs
+        self.N_f = _compat.global_nodes(V) * self.bs
+        self.f0 = _compat.node_range(V)[0] * self.bs
+        self.has_s = fm.evolve_s
+        self.n_s = 1 if (self.has_s and self.rank == self.owner) else 0
+        self.n_loc = self.n_f + self.n_s
+        self.N = self.N_f + (1 if self.has_s else 0)
+
+        # compiled forms
+        self.F_c = _compat.form(fm.F)
+        self.J_c = _compat.form(fm.J)
+        self.b_F = _compat.create_vector(self.F_c)
+        self.A_ff = _compat.create_matrix(self.J_c)
+        if self.has_s:
+            self.F_ds_c = _compat.form(fm.F_ds)
+            self.G_c = _compat.form(fm.G)
+            self.G_du_c = _compat.form(fm.G_du)
+            self.G_ds_c = _compat.form(fm.G_ds)
+            self.b_F_ds = _compat.create_vector(self.F_ds_c)
+            self.b_G_du = _compat.create_vector(self.G_du_c)
+        mass_c = _compat.form(fm.mass)
+        b = _compat.create_vector(mass_c)
+        _compat.assemble_vector_into(b, mass_c)
+        self.w = b.array_r[:self.n_f].copy()            # lumped mass per owned field row
+
+        # dimensionless scaling
+        sc = fm.scales
+        comp_scale = np.array([{"chi": sc.chi, "a": sc.a}[c] for c in fm.components])
+        self.comp_scale = comp_scale
+        self.x_scale = np.concatenate([np.tile(comp_scale, self.n_f // self.bs),
+                                       [sc.s] * self.n_s])
+        self.r_unit = np.concatenate([1.0 / (self.w * self.x_scale[:self.n_f]),
+                                      [1.0 / sc.s] * self.n_s])   # times dt at evaluation
+
+        # PETSc objects
+        self.x = PETSc.Vec().createMPI((self.n_loc, self.N), comm=self.comm)
+        self.r = self.x.duplicate()
+        self._build_matrix()
+        self.snes = self._make_snes()
+        self.total_its = 0
+        self.total_linear = 0
+        self.last_reason = 0
+
+    # --- the bordered matrix ------------------------------------------------------------------
+    def _build_matrix(self):
+        _compat.assemble_matrix_into(self.A_ff, self.J_c)
+        ai, aj, _ = self.A_ff.getValuesCSR()
+        ai = np.asarray(ai, dtype=np.int64)
+        aj = np.asarray(aj, dtype=np.int64)
+        nrow = self.n_f
+        counts = np.diff(ai)
+        extra = 1 if self.has_s else 0
+        new_ai = ai + extra * np.arange(nrow + 1)
+        rows_of_entry = np.repeat(np.arange(nrow), counts)
+        self._pos_ff = np.arange(len(aj)) + extra * rows_of_entry     # where J_ff entries go
+        new_aj = np.empty(new_ai[-1], dtype=np.int64)
+        new_aj[self._pos_ff] = aj
+        if self.has_s:
+            self._pos_fs = new_ai[1:] - 1                               # the s column
+            new_aj[self._pos_fs] = self.N_f
+        if self.n_s:
+            new_ai = np.concatenate([new_ai, [new_ai[-1] + self.N]])
+            new_aj = np.concatenate([new_aj, np.arange(self.N)])
+        self._ai = new_ai.astype(PETSc.IntType)
+        self._aj = new_aj.astype(PETSc.IntType)
+        self._rows_of_entry = rows_of_entry
+        self._ff_col_scale = self.comp_scale[aj % self.bs]
+        self._vals = np.zeros(len(new_aj))
+        M = PETSc.Mat().createAIJ(((self.n_loc, self.N), (self.n_loc, self.N)), comm=self.comm)
+        M.setPreallocationCSR((self._ai, self._aj))
+        M.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+        M.assemble()
+        self.M = M
+        if self.has_s:
+            # global sizes of the owned field rows of each rank, for gathering the s row
+            self._counts = self.comm.allgather(self.n_f)
+
+    # --- state <-> Newton vector ----------------------------------------------------------------
+    def pack(self) -> np.ndarray:
+        """The current fields (and s) as the local part of the dimensionless Newton vector."""
+        u = _compat.values(self.forms.u)[:self.n_f]
+        parts = [u]
+        if self.n_s:
+            parts.append([_compat.constant_value(self.forms.s)])
+        return np.concatenate(parts) / self.x_scale
+
+    def unpack(self, x: PETSc.Vec) -> bool:
+        """Set fields and s from the dimensionless Newton vector; False if chi <= 0 or a <= 0
+        anywhere (collective)."""
+        xa = x.array_r * self.x_scale
+        arr = _compat.values(self.forms.u)
+        arr[:self.n_f] = xa[:self.n_f]
+        _compat.scatter_forward(self.forms.u)
+        if self.has_s:
+            s = xa[self.n_f] if self.n_s else None
+            _compat.set_constant(self.forms.s, self.comm.bcast(s, root=self.owner))
+        bad = bool(np.any(~(xa[:self.n_f] > 0.0)))
+        return not self.comm.allreduce(bad, op=MPI.LOR)
+
+    def _mean(self) -> float:
+        return self.comm.allreduce(_compat.assemble_scalar_local(self.G_c), op=MPI.SUM) \
+            / self.forms.volume
+
+    # --- SNES callbacks ------------------------------------------------------------------------
+    def residual(self, snes, x, r):
+        ok = self.unpack(x)
+        if not ok:
+            r.set(np.inf)
+            return
+        _compat.assemble_vector_into(self.b_F, self.F_c)
+        dt = _compat.constant_value(self.forms.dt)
+        out = np.empty(self.n_loc)
+        out[:self.n_f] = self.b_F.array_r[:self.n_f]
+        if self.has_s:
+            mean = self._mean()
+            if self.n_s:
+                out[self.n_f] = self.forms.s_residual(mean, _compat.constant_value(self.forms.s))
+        r.array[:] = dt * self.r_unit * out
+
+    def jacobian(self, snes, x, J, P):
+        self.unpack(x)
+        dt = _compat.constant_value(self.forms.dt)
+        _compat.assemble_matrix_into(self.A_ff, self.J_c)
+        _, _, av = self.A_ff.getValuesCSR()
+        row_scale = dt * self.r_unit[:self.n_f]
+        vals = self._vals
+        vals[self._pos_ff] = row_scale[self._rows_of_entry] * av * self._ff_col_scale
+        if self.has_s:
+            sc = self.forms.scales.s
+            _compat.assemble_vector_into(self.b_F_ds, self.F_ds_c)
+            vals[self._pos_fs] = row_scale * self.b_F_ds.array_r[:self.n_f] * sc
+            _compat.assemble_vector_into(self.b_G_du, self.G_du_c)
+            mean = self._mean()
+            k = self.forms.ds_rate_dmean(mean) / self.forms.volume
+            row_local = -k * self.b_G_du.array_r[:self.n_f]
+            gathered = self.comm.gather(row_local, root=self.owner)
+            G_ds = self.comm.allreduce(_compat.assemble_scalar_local(self.G_ds_c), op=MPI.SUM)
+            if self.n_s:
+                row = np.concatenate(gathered)
+                col_scale = np.tile(self.comp_scale, self.N_f // self.bs)
+                J_ss = 1.0 / dt - k * G_ds
+                srow = np.concatenate([row * col_scale, [J_ss * sc]]) * dt / sc
+                vals[len(vals) - self.N:] = srow
+        self.M.setValuesCSR(self._ai, self._aj, vals)
+        self.M.assemble()
+
+    _count = 0
+
+    def _make_snes(self):
+        """SNES newtonls + line search, KSP preonly + LU (MUMPS).  Options prefix
+        fem_gouge_band<N>_, so PETSc command-line options can still adjust one solver."""
+        BorderedSolver._count += 1
+        prefix = f"fem_gouge_band{BorderedSolver._count}_"
+        o = self.options
+        opts = PETSc.Options()
+        opts[prefix + "snes_linesearch_type"] = o.line_search
+        snes = PETSc.SNES().create(self.comm)
+        snes.setOptionsPrefix(prefix)
+        snes.setFunction(self.residual, self.r)
+        snes.setJacobian(self.jacobian, self.M, self.M)
+        snes.setType("newtonls")
+        snes.setTolerances(rtol=o.rtol, atol=o.atol, stol=0.0, max_it=o.max_it)
+        ksp = snes.getKSP()
+        ksp.setType("preonly")
+        pc = ksp.getPC()
+        pc.setType("lu")
+        pc.setFactorSolverType("mumps")
+        snes.setFromOptions()
+        snes.setErrorIfNotConverged(False)
+        return snes
+
+    # --- one step ------------------------------------------------------------------------------
+    def solve(self):
+        """Newton from the current content of forms.u / forms.s (the initial guess).
+        Returns (converged, iterations, reason text)."""
+        self.x.array[:] = self.pack()
+        try:
+            self.snes.solve(None, self.x)
+        except PETSc.Error as exc:
+            return False, 0, f"PETSc error in SNES: {exc}"
+        its = self.snes.getIterationNumber()
+        self.total_its += its
+        self.total_linear += self.snes.getLinearSolveIterations()
+        reason = self.snes.getConvergedReason()
+        self.last_reason = reason
+        self.unpack(self.x)
+        if reason <= 0:
+            return False, its, f"Newton did not converge (SNES reason {_reason_name(reason)})"
+        return True, its, ""
+
+    # --- testing helpers -----------------------------------------------------------------------
+    def evaluate(self, x_local: np.ndarray):
+        """(residual, Jacobian as a dense global array on every rank) at x (dimensionless)."""
+        self.x.array[:] = x_local
+        self.residual(self.snes, self.x, self.r)
+        self.jacobian(self.snes, self.x, self.M, self.M)
+        r = np.concatenate(self.comm.allgather(self.r.array_r.copy()))
+        rows = []
+        rs, re = self.M.getOwnershipRange()
+        for i in range(rs, re):
+            cols, vals = self.M.getRow(i)
+            d = np.zeros(self.N)
+            d[cols] = vals
+            rows.append(d)
+        J = np.concatenate(self.comm.allgather(np.array(rows).reshape(-1, self.N)))
+        return r, J
+
+
+def _reason_name(reason: int) -> str:
+    names = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if isinstance(v, int)}
+    return f"{names.get(reason, '?')} = {reason}"
