@@ -260,21 +260,75 @@ class BandProblem:
 
 
 class FieldWriter:
-    """XDMF time series of the P1 fields chi, a, gdot_pl, plastic_strain, Lambda."""
+    """XDMF time series of the P1 fields chi, a, gdot_pl, plastic_strain, Lambda.
+
+    dolfinx's XDMFFile writes the heavy data (HDF5) and one temporal collection per function;
+    close() then rewrites the small XML index on rank 0 into one temporal collection whose
+    grids carry all fields of a time (and spells the interval topology 'Polyline' as the XDMF
+    standard does), the layout meshio's TimeSeriesReader and ParaView both read."""
 
     def __init__(self, problem: BandProblem, path):
         self.problem = problem
+        self.path = path
         self._xdmf = _compat.XDMFWriter(problem.comm, path, problem.mesh)
+        self._closed = False
 
     def write(self, t: float):
         for name in OUTPUT_FIELDS:
             self._xdmf.write_function(self.problem.fields[name], t)
 
     def close(self):
+        if self._closed:
+            return
+        self._closed = True
         self._xdmf.close()
+        self.problem.comm.barrier()
+        if self.problem.comm.rank == 0:
+            merge_xdmf_collections(self.path)
+        self.problem.comm.barrier()
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.close()
+
+
+XINCLUDE = "http://www.w3.org/2001/XInclude"
+
+
+def merge_xdmf_collections(path):
+    """Rewrite an XDMF file with one temporal collection per function into one collection of
+    grids, one per time, each holding every function's attribute at that time."""
+    import xml.etree.ElementTree as ET
+    ET.register_namespace("xi", XINCLUDE)
+    tree = ET.parse(str(path))
+    domain = tree.getroot().find("Domain")
+    grids = list(domain)
+    collections = [g for g in grids if g.get("GridType") == "Collection"]
+    for g in grids:
+        topo = g.find("Topology")
+        if topo is not None and topo.get("TopologyType") == "PolyLine":
+            topo.set("TopologyType", "Polyline")
+    if not collections:
+        tree.write(str(path), xml_declaration=True, encoding="utf-8")
+        return
+    times = {}
+    for coll in collections:
+        for step in coll.findall("Grid"):
+            t = step.find("Time").get("Value")
+            entry = times.setdefault(t, {"include": step.find(f"{{{XINCLUDE}}}include"),
+                                         "attributes": []})
+            entry["attributes"] += step.findall("Attribute")
+        domain.remove(coll)
+    merged = ET.SubElement(domain, "Grid", Name="fields", GridType="Collection",
+                           CollectionType="Temporal")
+    for t in sorted(times, key=float):
+        step = ET.SubElement(merged, "Grid", Name="fields", GridType="Uniform")
+        if times[t]["include"] is not None:
+            step.append(times[t]["include"])
+        ET.SubElement(step, "Time", Value=t)
+        for att in times[t]["attributes"]:
+            step.append(att)
+    ET.indent(tree)
+    tree.write(str(path), xml_declaration=True, encoding="utf-8")

@@ -25,11 +25,15 @@ i.e. each row is "increment minus dt times rate" in units of its own unknown.  T
 scaling does not change the Newton iterates; it makes the SNES norms (rtol on the residual,
 the line search merit) weigh chi, a and s alike instead of being dominated by s in Pa.
 
-Line search: 'bt' (backtracking), because the chi source is exponentially stiff: a full Newton
-step from the previous state may overshoot (chi < 0 makes exp(-1/chi) overflow); bt takes the
-full step whenever it decreases the residual, so quadratic convergence is kept near the
-solution, and it backs off on Inf/NaN residuals.  The residual is set to Inf at trial points
-with chi <= 0 or a <= 0.
+Line search: 'basic' (the full Newton step) after a positivity pre-check that halves the
+step until chi > 0 and a > 0 at every node (as fem_gouge.point does).  Backtracking ('bt', kept
+as an option) was tried first and stalls at the stress peak: the chi source is exponentially
+stiff, the merit function ||F||^2 has shallow local minima along the Newton direction, and bt
+stops there (DIVERGED_LINE_SEARCH at ||F|| ~ 0.16 with a fixed step where the damped full step
+converges quadratically).  The pre-check keeps the iterates in the domain where exp(-1/chi)
+and sqrt(1/a) are defined; any other failure (NaN/Inf residual, no convergence in max_it) is
+reported as ok=False and the step controller cuts the step.  The residual is set to Inf at
+trial points with chi <= 0 or a <= 0 (reachable only through 'bt' or user options).
 """
 from __future__ import annotations
 
@@ -49,7 +53,7 @@ class NewtonOptions:
     atol: float = 1e-13          # absolute floor on the dimensionless residual 2-norm
     max_it: int = 30
     linear_solver: str = "lu"    # 'lu' (MUMPS); 'krylov' is reserved for the 2-D layer
-    line_search: str = "bt"
+    line_search: str = "basic"   # 'basic' (full step after the positivity pre-check) or 'bt'
 
     @classmethod
     def from_solver_options(cls, so):
@@ -122,6 +126,7 @@ class BorderedSolver:
         self.snes = self._make_snes()
         self.total_its = 0
         self.total_linear = 0
+        self.damped_steps = 0
         self.last_reason = 0
 
     # --- the bordered matrix ------------------------------------------------------------------
@@ -249,8 +254,20 @@ class BorderedSolver:
         pc.setType("lu")
         pc.setFactorSolverType("mumps")
         snes.setFromOptions()
+        snes.setLineSearchPreCheck(self._positivity_precheck)
         snes.setErrorIfNotConverged(False)
         return snes
+
+    def _positivity_precheck(self, x, y):
+        """Halve the Newton step (PETSc: x_new = x - lambda y) until chi, a > 0 everywhere."""
+        xa, ya = x.array_r[:self.n_f], y.array_r[:self.n_f]
+        lam = 1.0
+        while lam > 1e-4 and np.any(xa - lam * ya <= 0.0):
+            lam *= 0.5
+        lam = self.comm.allreduce(lam, op=MPI.MIN)
+        if lam < 1.0:
+            y.scale(lam)
+        self.damped_steps += lam < 1.0
 
     # --- one step ------------------------------------------------------------------------------
     def solve(self):

@@ -12,7 +12,7 @@ DefineConstant[
 Point(1) = {-L, 0, 0};
 Point(2) = {0, 0, 0};
 Point(3) = {L, 0, 0};
-Line(1) = {1, 2};
+Line(1) = {2, 1};   // both lines start at y = 0, so the two halves mirror exactly
 Line(2) = {2, 3};
 Physical Curve("layer", 1) = {1, 2};
 Physical Point("bottom", 1) = {1};

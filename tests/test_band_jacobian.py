@@ -1,0 +1,67 @@
+"""The bordered Jacobian of one implicit step against central finite differences of the residual,
+every block (fields, s column, s row, corner), at a state above yield with varying chi and a."""
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fem_gouge import _compat
+from fem_gouge.forms import BandForms
+from fem_gouge.mesh import interval_mesh
+from fem_gouge.params import Params
+from fem_gouge.solver import BorderedSolver
+
+
+def _state(fm, P):
+    """A non-trivial state: s = 20 MPa > s0, chi and a varying in y, base slightly different."""
+    y = _compat.dof_coordinates(fm.V)[:, 0]
+    bs = _compat.block_size(fm.V)
+    u = _compat.values(fm.u)
+    u[0::bs] = 0.07 + 0.03 / np.cosh(6 * y) + 0.005 * y
+    if bs == 2:
+        u[1::bs] = P.a0 * (1 - 0.6 / np.cosh(4 * y))
+    un = _compat.values(fm.u_n)
+    un[:] = u
+    un[0::bs] -= 2e-3
+    if bs == 2:
+        un[1::bs] *= 1.05
+    _compat.set_constant(fm.s, 20e6)
+    _compat.set_constant(fm.s_n, 19.9e6)
+    _compat.set_constant(fm.dt, 2e-3)
+
+
+@pytest.mark.parametrize("case", ["breakage", "no-breakage", "no-diffusion"])
+def test_jacobian_matches_finite_differences(case):
+    P = {"breakage": Params(D0=1e8), "no-breakage": Params(kappa0=0.0, D0=1e8),
+         "no-diffusion": Params(D0=0.0)}[case]
+    mesh = interval_mesh(MPI.COMM_WORLD, L=1.0, h_min=0.05, h_max=0.2, fine_width=0.3)
+    fm = BandForms(P, mesh, gdot=0.1)
+    assert fm.evolve_a == (P.kappa0 > 0)
+    solver = BorderedSolver(fm)
+    _state(fm, P)
+    x0 = solver.pack()
+    r0, J = solver.evaluate(x0)
+    assert np.all(np.isfinite(J)) and np.abs(J[-1, :-1]).max() > 0   # the s row is coupled
+    N = J.shape[0]
+    assert N == solver.N
+    Jfd = np.empty_like(J)
+    eps = 1e-6
+    for j in range(N):
+        for sign in (+1, -1):
+            x = x0.copy()
+            x[j] += sign * eps
+            r, _ = solver.evaluate(x)
+            Jfd[:, j] = r if sign > 0 else (Jfd[:, j] - r) / (2 * eps)
+    scale = np.abs(Jfd).max()
+    err = np.abs(J - Jfd)
+    bs = solver.bs
+    blocks = {"fields": (slice(0, N - 1), slice(0, N - 1)), "s column": (slice(0, N - 1), N - 1),
+              "s row": (N - 1, slice(0, N - 1)), "corner": (N - 1, N - 1)}
+    for name, (ri, ci) in blocks.items():
+        ref = max(np.abs(Jfd[ri, ci]).max(), 1e-12 * scale)
+        assert err[ri, ci].max() <= 1e-5 * ref, (case, name, err[ri, ci].max(), ref)
+    if P.D0 > 0:   # the diffusion term couples neighbouring nodes: check those entries alone
+        node = np.arange(N - 1) // bs
+        off = node[:, None] != node[None, :]
+        ref = np.abs(Jfd[:-1, :-1][off]).max()
+        assert ref > 1e-2 * np.abs(np.diag(Jfd)).max()          # diffusion matters here
+        assert np.abs(J[:-1, :-1] - Jfd[:-1, :-1])[off].max() <= 1e-5 * ref
