@@ -177,7 +177,9 @@ class BandProblem:
             flags += [bool(np.any(a <= 0)), bool(np.any(a > a_old * (1 + A_INCREASE_SLACK)))]
         else:
             flags += [False, False]
-        flags = self.comm.allreduce(np.array(flags, dtype=np.int32), op=MPI.MAX)
+        local = np.array(flags, dtype=np.int32)
+        flags = np.empty_like(local)
+        self.comm.Allreduce(local, flags, op=MPI.MAX)
         for flag, why in zip(flags, ("non-finite state", "chi <= 0", "a <= 0",
                                      "a increased (a must be non-increasing)")):
             if flag:

@@ -1,0 +1,95 @@
+"""Short band runs: symmetry about y = 0 past the stress peak, the band and the comminuted zone
+at y = 0, series/profile/stats outputs, and the XDMF field file read back with meshio."""
+import math
+
+import meshio
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fem_gouge import scenario
+from fem_gouge.band import SERIES_COLUMNS, BandProblem, level_set_width
+from fem_gouge.runner import stepper_options
+from fem_gouge.stepping import AdaptiveStepper
+
+
+def coarse(**kw):
+    opts = dict(h_min=1e-2, h_max=5e-2, rtol=1e-4)
+    opts.update(kw)
+    return scenario.load("disorder-limited").with_options(**opts)
+
+
+@pytest.fixture(scope="module")
+def run_past_peak():
+    scn = coarse(end_strain=0.2)
+    prob = BandProblem(scn, comm=MPI.COMM_WORLD)
+    stepper = AdaptiveStepper(prob, stepper_options(scn))
+    rows = [prob.series_row()]
+    stepper.run(scn.loading.end_strain / scn.loading.gdot,
+                on_step=lambda info: rows.append(prob.series_row()))
+    return scn, prob, stepper, rows
+
+
+def test_symmetric_about_center(run_past_peak):
+    scn, prob, stepper, rows = run_past_peak
+    stress = np.array([r["stress"] for r in rows])
+    assert stress.max() > scn.params.s0 and stress[-1] < 0.99 * stress.max()   # past the peak
+    p = prob.profile()
+    y = p["y"]
+    np.testing.assert_allclose(y, -y[::-1], atol=1e-12)        # the mesh mirrors exactly
+    for name in ("chi", "a", "gdot_pl"):
+        f = p[name]
+        assert np.abs(f - f[::-1]).max() <= 1e-8 * np.abs(f).max(), name
+
+
+def test_band_forms_at_center(run_past_peak):
+    scn, prob, stepper, rows = run_past_peak
+    p, last = prob.profile(), rows[-1]
+    i0 = int(np.argmin(np.abs(p["y"])))
+    assert p["y"][i0] == 0.0
+    assert p["gdot_pl"][i0] == p["gdot_pl"].max() and p["a"][i0] == p["a"].min()
+    assert last["a_center"] < 0.2 * scn.params.a0 and last["a_edge"] == pytest.approx(
+        scn.params.a0, rel=1e-2)
+    assert 0 < last["band_width"] < 0.5 and last["comminuted_width"] > 0
+    # energies: first law closes, plastic work ~ integral of s d(gamma_pl)
+    e = last
+    assert e["plastic_work"] > 0 and e["fracture_energy"] > 0
+    assert e["heat"] == pytest.approx(e["plastic_work"] - e["fracture_energy"]
+                                      - e["compaction_work"], rel=1e-12, abs=1e-9)
+    assert set(SERIES_COLUMNS) <= set(last) and all(math.isfinite(v) for v in last.values())
+    # accumulated plastic strain: its mean = total strain - elastic strain s/G
+    mean_pl = np.trapz(p["plastic_strain"], p["y"]) / (2 * scn.mesh.L)
+    elastic = last["stress"] / scn.params.G
+    assert mean_pl == pytest.approx(0.2 - elastic, rel=2e-2)
+    st = prob.stats()
+    assert st["cells"] > 50 and st["snes_iterations"] >= stepper.state.steps
+
+
+def test_level_set_width_interpolates():
+    y = np.array([-2.0, -1.0, 0.0, 1.0, 2.0])
+    f = np.array([0.0, 0.0, 2.0, 0.0, 0.0])
+    assert level_set_width(y, f, 1.0) == pytest.approx(1.0)
+    assert level_set_width(y, f, 1.0, above=False) == pytest.approx(3.0)
+    assert level_set_width(y, np.zeros(5), 0.0) == 0.0
+
+
+def test_xdmf_reads_back_with_meshio(tmp_path):
+    scn = coarse(end_strain=0.01, h_min=5e-2, h_max=1e-1)
+    prob = BandProblem(scn)
+    stepper = AdaptiveStepper(prob, stepper_options(scn))
+    path = tmp_path / "fields.xdmf"
+    with prob.field_writer(path) as w:
+        w.write(0.0)
+        stepper.run(scn.loading.end_strain / scn.loading.gdot)
+        w.write(stepper.state.t)
+    with meshio.xdmf.TimeSeriesReader(str(path)) as r:
+        points, cells = r.read_points_cells()
+        assert r.num_steps == 2
+        t, data, _ = r.read_data(1)
+    assert t == pytest.approx(stepper.state.t)
+    assert set(data) == {"chi", "a", "gdot_pl", "plastic_strain", "Lambda"}
+    assert cells[0].type == "line" and len(points) == prob.stats()["nodes"]
+    order = np.argsort(points[:, 0])
+    prof = prob.profile()
+    np.testing.assert_allclose(data["chi"][order, 0], prof["chi"], rtol=1e-14)
+    np.testing.assert_allclose(data["Lambda"][order, 0], 2 * np.exp(-1 / prof["chi"]), rtol=1e-12)
