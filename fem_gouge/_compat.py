@@ -195,3 +195,9 @@ def cell_diameters(mesh) -> np.ndarray:
     n = mesh.topology.index_map(tdim).size_local
     return cpp.mesh.h(getattr(mesh, "_mesh", mesh), tdim,
                       np.arange(n, dtype=np.int32))
+
+
+def rectangle_mesh(comm, x0, y0, x1, y1, nx: int, ny: int):
+    """Structured triangle mesh of [x0, x1] x [y0, y1] (tests and quick 2-D checks)."""
+    from dolfinx import mesh as dmesh
+    return dmesh.create_rectangle(comm, [np.array([x0, y0]), np.array([x1, y1])], [nx, ny])

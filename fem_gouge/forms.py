@@ -1,4 +1,4 @@
-"""UFL residuals of one implicit (backward) Euler step of the band problem (Sec. IX):
+"""UFL residuals of one implicit step of the band problem (Sec. IX):
 chi (eq:chidot2), a (eq:adot3) and the uniform stress s (eq:sdot2).  Every constitutive law comes
 from fem_gouge.laws; this module only discretises.  Dimension independent: the forms use
 grad/dot only, so the same code runs on an interval and on a 2-D layer.
@@ -10,7 +10,11 @@ Unknowns
     s     one global scalar (a fem.Constant wrapped in a ufl.variable, so that the s-column of
           the Jacobian is ufl.diff of the integrands w.r.t. it)
 
-Residuals, with dx_v the vertex ("lumped") rule and dx_d a fixed Gauss rule:
+One step solves (u - base)/h = f(u) for the state u at the end of the step: backward Euler has
+base = u_n and h = dt; variable-step BDF2 uses the same solve with the base and h of
+fem_gouge.stepping.  Below chi_n, a_n, s_n denote the base and dt denotes h (the Functions
+u_n and Constants s_n, dt of BandForms).  Residuals, with dx_v the vertex ("lumped") rule and
+dx_d a fixed Gauss rule:
 
     R_chi[v] = int [(chi - chi_n)/dt - chi_source(s, chi, a)] v dx_v
              + int D0 a^2 grad(a^3 chi) . grad(gdot_pl v / a^3) dx_d
@@ -79,8 +83,8 @@ class BandForms:
     chi_extra     UFL source added to the chi equation (manufactured solutions), vertex rule
     diffusion_degree  Gauss degree of the diffusion integral
 
-    Attributes used by the solver and the problems: V, u, u_n (Functions on V), s, s_n, dt
-    (Constants), chi, a, gdot_pl (UFL, at the new state), F, J (field residual and Jacobian), and
+    Attributes used by the solver and the problems: V, u (the new state), u_n (the base of the
+    step; Functions on V), s, s_n, dt (Constants: new stress, its base, h), chi, a, gdot_pl (UFL, at the new state), F, J (field residual and Jacobian), and
     when evolve_s: F_ds (dR_fields/ds, linear), G (int gdot_pl dx_v), G_du (linear), G_ds
     (functional), volume (int 1 dx_v, allreduced).
     """

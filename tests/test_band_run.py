@@ -93,3 +93,20 @@ def test_xdmf_reads_back_with_meshio(tmp_path):
     prof = prob.profile()
     np.testing.assert_allclose(data["chi"][order, 0], prof["chi"], rtol=1e-14)
     np.testing.assert_allclose(data["Lambda"][order, 0], 2 * np.exp(-1 / prof["chi"]), rtol=1e-12)
+
+
+def test_same_forms_and_solver_run_on_a_2d_layer():
+    """The forms and the solver are dimension independent: on a 2-D layer (y = x[1]) the band
+    forms through the peak and the solution does not depend on x."""
+    from fem_gouge import _compat
+    mesh = _compat.rectangle_mesh(MPI.COMM_WORLD, 0.0, -1.0, 0.1, 1.0, 2, 40)
+    scn = coarse(end_strain=0.165)
+    prob = BandProblem(scn, mesh=mesh)
+    AdaptiveStepper(prob, stepper_options(scn)).run(scn.loading.end_strain / scn.loading.gdot)
+    row = prob.series_row()
+    assert row["stress"] > scn.params.s0 and row["a_center"] < 0.5 * scn.params.a0
+    p = prob.profile()
+    ys = np.round(p["y"], 12)
+    for yv in np.unique(ys):
+        chi = p["chi"][ys == yv]
+        assert np.ptp(chi) <= 1e-5 * chi.max()    # x-invariant up to quadrature of the diffusion
