@@ -12,7 +12,7 @@ Why one monolithic AIJ matrix factored by MUMPS (and not a Schur/bordering elimi
   needs two solves against J_ff and an extra scalar division, and loses accuracy when the
   Schur complement J_ss - J_sf J_ff^-1 J_fs is small (which is exactly the stress peak);
 * PETSc sees the whole Jacobian, so -snes_test_jacobian, -ksp_view etc. work, and the later
-  'krylov' option is a PCFIELDSPLIT over the two index sets kept here (fields, s);
+  'krylov' option is a PCFIELDSPLIT over the two index sets of index_sets() (fields, s);
 * the dense border (one row and one column) costs MUMPS nothing worth mentioning: its ordering
   eliminates the dense node last.
 The global numbering is dolfinx's for the fields (blocked per node) and N_f for s, owned by the
@@ -287,6 +287,13 @@ class BorderedSolver:
         if reason <= 0:
             return False, its, f"Newton did not converge (SNES reason {_reason_name(reason)})"
         return True, its, ""
+
+    def index_sets(self):
+        """(fields, s) PETSc index sets of the Newton vector: the split for a future
+        PCFIELDSPLIT ('krylov'); the s set is empty without an s unknown."""
+        fields = PETSc.IS().createStride(self.n_f, first=self.f0, step=1, comm=self.comm)
+        s = PETSc.IS().createStride(self.n_s, first=self.N_f, step=1, comm=self.comm)
+        return fields, s
 
     # --- testing helpers -----------------------------------------------------------------------
     def evaluate(self, x_local: np.ndarray):

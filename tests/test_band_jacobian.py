@@ -65,3 +65,14 @@ def test_jacobian_matches_finite_differences(case):
         ref = np.abs(Jfd[:-1, :-1][off]).max()
         assert ref > 1e-2 * np.abs(np.diag(Jfd)).max()          # diffusion matters here
         assert np.abs(J[:-1, :-1] - Jfd[:-1, :-1])[off].max() <= 1e-5 * ref
+
+
+def test_krylov_is_a_clear_error_for_now_and_index_sets_split_the_unknowns():
+    from fem_gouge.solver import NewtonOptions
+    mesh = interval_mesh(MPI.COMM_WORLD, L=1.0, h_min=0.1, h_max=0.2, fine_width=0.3)
+    fm = BandForms(Params(), mesh, gdot=0.1)
+    with pytest.raises(NotImplementedError, match="krylov"):
+        BorderedSolver(fm, NewtonOptions(linear_solver="krylov"))
+    solver = BorderedSolver(fm)
+    f, s = solver.index_sets()
+    assert f.getSize() + s.getSize() == solver.N and s.getSize() == 1
