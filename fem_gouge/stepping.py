@@ -13,6 +13,10 @@ The controller knows nothing of the physics.  A problem offers:
                               base=None meaning the accepted state (a backward Euler step of size
                               h).  BDF2 is this same solve with base and h from the history.
                               ok is False when Newton fails or the result is unphysical.
+    error_blocks() -> [index arrays]   (optional) groups of local entries (e.g. one field, or
+                              the stress); the error is then the worst block's root mean square
+                              rather than the worst entry, as ODE codes measure it, so that a
+                              sharp front crossing a few nodes does not set the step alone
     trial_state() -> ndarray  the result of the last successful try_step
     accept(dt)                make the trial state the accepted state; dt is the step's length
 
@@ -21,7 +25,8 @@ Both methods write the time derivative at the new time as udot = (u - base)/h:
   BDF2 (step ratio w = dt/dt_n): udot = a0 u + a1 u_n + a2 u_{n-1}, a0 = (1+2w)/((1+w) dt),
   a1 = -(1+w)/dt, a2 = w^2/((1+w) dt); so h = 1/a0 and base = -(a1 u_n + a2 u_{n-1})/a0.
 
-Local error estimates (the step is accepted when max_i |e_i| / (rtol magnitude_i) <= 1):
+Local error estimates (the step is accepted when the scaled error |e_i| / (rtol magnitude_i),
+its maximum or its block-wise root mean square, is <= 1):
   backward Euler: e = (dt/2)(f(u_new) - f(u_n)) = (du - dt du_n/dt_n)/2, since backward Euler
   makes f(u_n) = (u_n - u_{n-1})/dt_n exactly;
   BDF2: Milne's device, e = C/(C + P) |u_new - u_pred| with u_pred the quadratic extrapolation
@@ -112,9 +117,16 @@ class AdaptiveStepper:
 
     def _scaled_max(self, e, u_old, u_new) -> float:
         m = self.problem.magnitude
-        scale = self.options.rtol * np.maximum(m(u_old), m(u_new))
-        local = float(np.max(abs(e) / scale)) if e.size else 0.0
-        return self._allreduce_max(local)
+        ratio = abs(e) / (self.options.rtol * np.maximum(m(u_old), m(u_new)))
+        blocks = getattr(self.problem, "error_blocks", None)
+        if blocks is None:
+            return self._allreduce_max(float(np.max(ratio)) if ratio.size else 0.0)
+        # root mean square within each block (a field, or the stress), the worst block counts
+        local = np.array([[np.sum(ratio[b] ** 2), np.size(b)] for b in blocks()], dtype=float)
+        comm = getattr(self.problem, "comm", None)
+        if comm is not None and comm.size > 1:
+            local = comm.allreduce(local)
+        return float(np.max(np.sqrt(local[:, 0] / np.maximum(local[:, 1], 1))))
 
     def _uses_bdf2(self) -> bool:
         return self.options.method == "bdf2" and len(self.state.history) >= 2
