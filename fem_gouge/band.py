@@ -127,6 +127,13 @@ class BandProblem:
             m[self.n_f] = max(m[self.n_f], S_MAGNITUDE_FLOOR * self.P.s0)
         return m
 
+    def error_blocks(self) -> list:
+        """Index groups of state() for the stepper's block-wise RMS error norm: the chi entries,
+        the a entries (when a evolves) and s (present on the last rank only; empty elsewhere)."""
+        blocks = [np.arange(k, self.n_f, self.bs) for k in range(self.bs)]
+        blocks.append(np.arange(self.n_f, self.n_f + (1 if self.owns_s else 0)))
+        return blocks
+
     def _set_base(self, base):
         """forms.u_n, forms.s_n <- the base of the step (owned entries + s on the last rank)."""
         fm = self.forms
