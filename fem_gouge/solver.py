@@ -61,10 +61,6 @@ class NewtonOptions:
         return cls(rtol=so.newton_rtol, max_it=so.newton_max_it, linear_solver=so.linear_solver)
 
 
-class StepFailed(Exception):
-    pass
-
-
 class BorderedSolver:
     """Newton (PETSc SNES) for one backward Euler step of a BandForms system."""
 
