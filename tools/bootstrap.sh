@@ -7,7 +7,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-DEBS="python3-dolfinx python3-gmsh python3-meshio python3-scipy python3-matplotlib python3-venv
+DEBS="python3-dolfinx python3-gmsh python3-meshio python3-h5py python3-scipy python3-matplotlib python3-venv
       python3-pip libgl1 libxrender1 openmpi-bin"
 missing=""
 for pkg in $DEBS; do
