@@ -43,6 +43,8 @@ def cmd_show(args):
 def cmd_run(args):
     scn = scenario_mod.load(args.scenario)
     overrides = _parse_sets(args.set)
+    if args.profiles:
+        overrides["profiles"] = scenario_mod.parse_value("profiles", args.profiles)
     out = Path(args.out) if args.out else Path("results") / scn.name
     result = run(scn, out=out, overrides=overrides, force=args.force, quiet=args.quiet)
     if not args.quiet and _rank() == 0:
@@ -69,6 +71,8 @@ def main(argv=None) -> int:
     p_run.add_argument("scenario", help="built-in name or a .toml file")
     p_run.add_argument("--set", action="append", metavar="NAME=VALUE",
                        help="change an option (see `fem-gouge show SCENARIO`)")
+    p_run.add_argument("--profiles", metavar="STRAINS",
+                       help="write profiles/strain_<value>.csv at these strains, e.g. 0.2,0.3,0.4")
     p_run.add_argument("--out", help="output directory (default results/<scenario>)")
     p_run.add_argument("--force", action="store_true", help="replace an existing output directory")
     p_run.add_argument("--quiet", action="store_true", help="no progress output")

@@ -86,6 +86,32 @@ def profile_panels(axes, profiles: dict, title=""):
         axes[0].set_title(title)
 
 
+def band_story(band: dict, homogeneous: dict, profiles: dict, path: Path, title: str) -> Path:
+    """Fig. 2 (band and homogeneous, with and without breakage) beside the profiles of Figs. 5-10
+    (gdot_pl, a, chi across the layer; with breakage left, without right).
+    band, homogeneous: {label: series}; profiles: {label: read_profiles(...)}."""
+    fig = plt.figure(figsize=(14, 10))
+    grid = fig.add_gridspec(3, 3)
+    ax = fig.add_subplot(grid[0, 0])
+    stress_strain(ax, {**{f"band, {k}": v for k, v in band.items()},
+                       **{f"homogeneous, {k}": v for k, v in homogeneous.items()}})
+    ax.set_title(title)
+    ax = fig.add_subplot(grid[1, 0])
+    grain_size(ax, {f"band, {k}": v for k, v in band.items()}, "a_center")
+    ax.set_title("$a$ at y = 0")
+    ax = fig.add_subplot(grid[2, 0])
+    for k, v in band.items():
+        ax.plot(v["strain"], v["band_width"], label=f"band width, {k}")
+        ax.plot(v["strain"], v["comminuted_width"], "--", label=f"comminuted width, {k}")
+    ax.set_xlabel("shear strain")
+    ax.set_ylabel("width (m)")
+    ax.legend(fontsize=7)
+    for col, (label, prof) in enumerate(profiles.items(), start=1):
+        axes = [fig.add_subplot(grid[row, col]) for row in range(3)]
+        profile_panels(axes, prof, title=label)
+    return _save(fig, Path(path))
+
+
 def plot_run(scn, series: dict, directory: Path, companions: dict | None = None) -> list[Path]:
     """The PNG figures of one run, into directory; returns their paths."""
     directory = Path(directory)
