@@ -231,8 +231,9 @@ class BorderedSolver:
     _count = 0
 
     def _make_snes(self):
-        """SNES newtonls + line search, KSP preonly + LU (MUMPS).  Options prefix
-        fem_gouge_band<N>_, so PETSc command-line options can still adjust one solver."""
+        """SNES newtonls + line search, KSP preonly + LU (PETSc's on one rank, MUMPS on several).
+        Options prefix fem_gouge_band<N>_, so PETSc command-line options can still adjust one
+        solver."""
         BorderedSolver._count += 1
         prefix = f"fem_gouge_band{BorderedSolver._count}_"
         o = self.options
@@ -248,7 +249,15 @@ class BorderedSolver:
         ksp.setType("preonly")
         pc = ksp.getPC()
         pc.setType("lu")
-        pc.setFactorSolverType("mumps")
+        # one rank: PETSc's own sparse LU, nested-dissection ordering (the dense s row/column is
+        # a separator, eliminated last); it factors this small banded system several times
+        # faster than MUMPS, whose per-call overhead dominates (disorder-limited: 19.5 s
+        # instead of 31 s).  MUMPS on several ranks.
+        if self.size == 1:
+            pc.setFactorSolverType("petsc")
+            pc.setFactorOrdering("nd")
+        else:
+            pc.setFactorSolverType("mumps")
         snes.setFromOptions()
         snes.setLineSearchPreCheck(self._positivity_precheck)
         snes.setErrorIfNotConverged(False)
