@@ -11,17 +11,20 @@ BandProblem implements the stepping protocol (comm, state, magnitude, try_step(t
 trial_state, accept(dt)) and offers series_columns, series_row(), profile(), field_writer(path)
 and stats().  State layout: the locally owned field entries (chi, or chi and a interleaved per
 node), then s on the last rank only.  The forms (fem_gouge.forms) and the Newton solver
-(fem_gouge.solver) are dimension independent; the profile, the point values and the widths here
-assume a 1-D mesh (y = the coordinate).
+(fem_gouge.solver) are dimension independent; kind = 'layer' runs them on the 2-D layer, where
+the profile, the point values and the widths are taken along the mid-line x = W/2
+(fem_gouge.layer.MidLine) and the initial chi carries the perturbation along x.
 """
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 from . import _compat
+from . import layer as layer_mod
 from . import mesh as mesh_mod
 from .energy import ENERGY_COLUMNS, EnergyBudget
 from .forms import BandForms, initial_chi
@@ -209,6 +212,24 @@ class BandProblem:
         self.t += dt
         self._trial = None
 
+    # --- checkpoint/restart -------------------------------------------------------------------
+    def checkpoint_state(self) -> dict:
+        """The accepted state on this rank (all local entries, ghosts included)."""
+        return {"u": self._u_acc, "s": self._s_acc, "t": self.t,
+                "plastic_strain": _compat.values(self.fields["plastic_strain"]).copy(),
+                **self.energy.checkpoint_state()}
+
+    def restore_state(self, data: dict):
+        """Continue from checkpoint_state() of a run on the same mesh and number of ranks."""
+        self._u_acc = np.array(data["u"], dtype=float)
+        self._s_acc, self.t = float(data["s"]), float(data["t"])
+        self.energy.restore_state(data)
+        self._restore()
+        self._set_base(None)
+        self._update_fields()
+        _compat.values(self.fields["plastic_strain"])[:] = data["plastic_strain"]
+        self._trial = None
+
     # --- derived quantities ---------------------------------------------------------------------
     def _domain_mean(self, compiled_form) -> float:
         return self.comm.allreduce(_compat.assemble_scalar_local(compiled_form), op=MPI.SUM) \
@@ -277,14 +298,34 @@ class FieldWriter:
     standard does), the layout meshio's TimeSeriesReader and ParaView both read."""
 
     def __init__(self, problem: BandProblem, path):
+        """Write to path; if path exists (a resumed run), write a segment file beside it and
+        append the segment's times to path on close()."""
         self.problem = problem
-        self.path = path
-        self._xdmf = _compat.XDMFWriter(problem.comm, path, problem.mesh)
+        self.main = Path(path)
+        self._xdmf = None
+        self._closed = True
+
+    def _open(self):
+        self.path = self.main
+        if self.main.exists():
+            k = 1
+            while self.main.with_name(f"{self.main.stem}.part{k}.xdmf").exists():
+                k += 1
+            self.path = self.main.with_name(f"{self.main.stem}.part{k}.xdmf")
+        self.problem.comm.barrier()
+        self._xdmf = _compat.XDMFWriter(self.problem.comm, self.path, self.problem.mesh)
         self._closed = False
 
     def write(self, t: float):
+        if self._closed:
+            self._open()
         for name in OUTPUT_FIELDS:
             self._xdmf.write_function(self.problem.fields[name], t)
+
+    def sync(self):
+        """Close the current file so that everything written so far survives a hard kill; the
+        next write() starts a new segment (called at every checkpoint)."""
+        self.close()
 
     def close(self):
         if self._closed:
@@ -294,6 +335,8 @@ class FieldWriter:
         self.problem.comm.barrier()
         if self.problem.comm.rank == 0:
             merge_xdmf_collections(self.path)
+            if self.path != self.main:
+                append_xdmf(self.main, self.path)
         self.problem.comm.barrier()
 
     def __enter__(self):
@@ -340,4 +383,50 @@ def merge_xdmf_collections(path):
         for att in times[t]["attributes"]:
             step.append(att)
     ET.indent(tree)
+    tree.write(str(path), xml_declaration=True, encoding="utf-8")
+
+
+def _temporal_collection(domain):
+    return next(g for g in domain if g.get("GridType") == "Collection")
+
+
+def append_xdmf(main, segment):
+    """Append the time steps of the XDMF file `segment` (same fields, its own mesh copy) to the
+    temporal collection of `main`; the segment's steps carry their mesh explicitly, so that
+    main's index stays valid whatever order the meshes were written in."""
+    import copy
+    import xml.etree.ElementTree as ET
+    ET.register_namespace("xi", XINCLUDE)
+    main_tree, seg_tree = ET.parse(str(main)), ET.parse(str(segment))
+    seg_domain = seg_tree.getroot().find("Domain")
+    mesh_grid = next(g for g in seg_domain if g.get("GridType") == "Uniform")
+    topology, geometry = mesh_grid.find("Topology"), mesh_grid.find("Geometry")
+    collection = _temporal_collection(main_tree.getroot().find("Domain"))
+    for step in _temporal_collection(seg_domain).findall("Grid"):
+        include = step.find(f"{{{XINCLUDE}}}include")
+        if include is not None:
+            step.remove(include)
+        step.insert(0, copy.deepcopy(geometry))
+        step.insert(0, copy.deepcopy(topology))
+        collection.append(step)
+    ET.indent(main_tree)
+    main_tree.write(str(main), xml_declaration=True, encoding="utf-8")
+
+
+def truncate_xdmf(path, t_max: float):
+    """Drop the time steps after t_max from an XDMF time series (restart from a checkpoint), and
+    the segment files of a killed run that its index does not list."""
+    import xml.etree.ElementTree as ET
+    ET.register_namespace("xi", XINCLUDE)
+    path = Path(path)
+    listed = path.read_text()
+    for segment in path.parent.glob(f"{path.stem}.part*.xdmf"):
+        if f"{segment.stem}.h5" not in listed:
+            segment.unlink()
+            segment.with_suffix(".h5").unlink(missing_ok=True)
+    tree = ET.parse(str(path))
+    collection = _temporal_collection(tree.getroot().find("Domain"))
+    for step in collection.findall("Grid"):
+        if float(step.find("Time").get("Value")) > t_max * (1 + 1e-12):
+            collection.remove(step)
     tree.write(str(path), xml_declaration=True, encoding="utf-8")

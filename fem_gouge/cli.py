@@ -7,10 +7,11 @@ from pathlib import Path
 
 from . import scenario as scenario_mod
 from .params import ParameterError, describe
-from .runner import SolverError, run
+from .runner import RunInterrupted, SolverError, resume, run
 
 EXIT_BAD_INPUT = 2
 EXIT_SOLVER = 3
+EXIT_INTERRUPTED = 130
 
 
 def _parse_sets(items) -> dict:
@@ -45,11 +46,19 @@ def cmd_run(args):
     overrides = _parse_sets(args.set)
     if args.profiles:
         overrides["profiles"] = scenario_mod.parse_value("profiles", args.profiles)
+    if args.checkpoint_every is not None:
+        overrides["checkpoint_every"] = args.checkpoint_every
     out = Path(args.out) if args.out else Path("results") / scn.name
     result = run(scn, out=out, overrides=overrides, force=args.force, quiet=args.quiet)
     if not args.quiet and _rank() == 0:
         print(f"{scn.name}: {result.summary['solver']['steps']} steps in "
               f"{result.summary['solver']['wall_time_s']:.1f} s; output in {out}/")
+
+
+def cmd_resume(args):
+    result = resume(args.directory, quiet=args.quiet)
+    if not args.quiet and _rank() == 0:
+        print(f"{result.scenario.name}: resumed and finished; output in {result.out}/")
 
 
 def _rank() -> int:
@@ -76,7 +85,13 @@ def main(argv=None) -> int:
     p_run.add_argument("--out", help="output directory (default results/<scenario>)")
     p_run.add_argument("--force", action="store_true", help="replace an existing output directory")
     p_run.add_argument("--quiet", action="store_true", help="no progress output")
+    p_run.add_argument("--checkpoint-every", type=int, metavar="N",
+                       help="write a checkpoint every N steps (one is always written on Ctrl-C)")
     p_run.set_defaults(func=cmd_run)
+    p_resume = sub.add_parser("resume", help="continue an interrupted run from its checkpoint")
+    p_resume.add_argument("directory", help="the run's output directory")
+    p_resume.add_argument("--quiet", action="store_true", help="no progress output")
+    p_resume.set_defaults(func=cmd_resume)
     args = parser.parse_args(argv)
     try:
         args.func(args)
@@ -86,9 +101,13 @@ def main(argv=None) -> int:
     except SolverError as exc:
         print(f"fem-gouge: solver error: {exc}", file=sys.stderr)
         return EXIT_SOLVER
+    except RunInterrupted as exc:
+        if _rank() == 0:
+            print(f"fem-gouge: {exc}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except KeyboardInterrupt:
-        print("fem-gouge: interrupted; no output was kept", file=sys.stderr)
-        return 130
+        print("fem-gouge: interrupted at once (second signal); no output was kept", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return 0
 
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from . import laws
 from .params import Params
 
@@ -40,3 +42,11 @@ class EnergyBudget:
 
     def as_dict(self) -> dict:
         return dict(self.totals)
+
+    def checkpoint_state(self) -> dict:
+        return {"energy_totals": np.array([self.totals[n] for n in ENERGY_COLUMNS]),
+                "energy_last_rates": np.array([self.last_rates[n] for n in ENERGY_COLUMNS])}
+
+    def restore_state(self, data: dict):
+        self.totals = dict(zip(ENERGY_COLUMNS, map(float, data["energy_totals"])))
+        self.last_rates = dict(zip(ENERGY_COLUMNS, map(float, data["energy_last_rates"])))

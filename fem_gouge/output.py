@@ -65,14 +65,15 @@ def discard_staging(stage: Path):
 
 
 class SeriesWriter:
-    """series.csv: one row per accepted step, flushed as it goes."""
+    """series.csv: one row per accepted step, flushed as it goes (append=True continues a file
+    whose header is already there)."""
 
-    def __init__(self, path: Path, columns):
+    def __init__(self, path: Path, columns, append: bool = False):
         self.columns = list(columns)
-        self._file = open(path, "w", newline="")
+        self._file = open(path, "a" if append else "w", newline="")
         self._csv = csv.writer(self._file)
-        self._csv.writerow(self.columns)
-        self.rows = {c: [] for c in self.columns}
+        if not append:
+            self._csv.writerow(self.columns)
 
     def write(self, row: dict):
         values = [row[c] for c in self.columns]
@@ -81,11 +82,29 @@ class SeriesWriter:
             raise FloatingPointError(f"non-finite {', '.join(bad)} at t = {row.get('time')}")
         self._csv.writerow([repr(float(v)) if isinstance(v, float) else v for v in values])
         self._file.flush()
-        for c, v in zip(self.columns, values):
-            self.rows[c].append(v)
+
+    def flush(self):
+        self._file.flush()
 
     def close(self):
         self._file.close()
+
+
+def read_series(path: Path) -> dict:
+    """series.csv as {column: numpy array}."""
+    import numpy as np
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    data = np.array(rows[1:], dtype=float).reshape(-1, len(rows[0]))
+    return {c: data[:, i] for i, c in enumerate(rows[0])}
+
+
+def truncate_series(path: Path, n_rows: int):
+    """Keep the header and the first n_rows data rows of series.csv (restart from a checkpoint)."""
+    with open(path, newline="") as f:
+        lines = f.readlines()
+    with open(path, "w", newline="") as f:
+        f.writelines(lines[:1 + n_rows])
 
 
 def write_profile(directory: Path, strain: float, profile: dict):

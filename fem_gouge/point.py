@@ -108,6 +108,14 @@ class PointProblem:
                                                adot if self.breakage else 0.0))
         self.u = self._trial
 
+    # --- checkpoint/restart -------------------------------------------------------------------
+    def checkpoint_state(self) -> dict:
+        return {"u": self.u, **self.budget.checkpoint_state()}
+
+    def restore_state(self, data: dict):
+        self.u = np.array(data["u"], dtype=float)
+        self.budget.restore_state(data)
+
     # --- output -------------------------------------------------------------------------------
     series_columns = ("stress", "chi", "a", "gdot_pl") + energy.ENERGY_COLUMNS
 

@@ -1,22 +1,28 @@
 """Run a scenario: build its problem, step it to the end strain, write its outputs.
 
     scenario -> problem (point.PointProblem or band.BandProblem) -> stepping.AdaptiveStepper
-             -> series.csv, summary.json, profiles/, fields.xdmf, PNG plots
+             -> series.csv, summary.json, profiles/, fields.xdmf, PNG plots, checkpoint/
 
-`simulate` does the stepping and hands each accepted step to callbacks; `run` adds the files.
+`simulate` does the stepping and hands each accepted step to callbacks; `run` adds the files;
+`resume` continues an interrupted run from its checkpoint, appending to the same files.
+
+Where files go: a run writes into a staging directory `.<DIR>.partial` beside DIR and renames
+it to DIR when it ends.  A run that completes has summary status "complete".  One interrupted
+by Ctrl-C or SIGTERM stops after the step it is taking, closes its files, writes a checkpoint
+and becomes DIR with status "interrupted" (`fem-gouge resume DIR` continues it).  One that
+fails (bad input, a solver that cannot go on) leaves nothing.
 """
 from __future__ import annotations
 
 import math
 import signal
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import output, scenario as scenario_mod
+from . import checkpoint, output, scenario as scenario_mod
 from .params import ParameterError
 from .progress import Progress
 from .scenario import Scenario
@@ -25,6 +31,15 @@ from .stepping import AdaptiveStepper, StepperOptions, StepSizeError
 
 class SolverError(RuntimeError):
     """The time integration could not continue; the message says where and why."""
+
+
+class RunInterrupted(Exception):
+    """The run was stopped by a signal; its outputs and checkpoint are in `out`."""
+
+    def __init__(self, out: Path | None, strain: float):
+        self.out, self.strain = out, strain
+        where = f"; resume with: fem-gouge resume {out}" if out is not None else ""
+        super().__init__(f"interrupted at strain {strain:.6g}{where}")
 
 
 @dataclass
@@ -58,22 +73,26 @@ def stepper_options(scn: Scenario) -> StepperOptions:
 
 
 def milestone_strains(scn: Scenario) -> list[float]:
+    """Strains the steps must land on (profiles, field output); those past the end are not
+    reached, so a shorter run of a scenario keeps its other settings."""
     strains = set(scn.output.profiles) | set(scn.output.output_strains)
-    for s in strains:
-        if not 0.0 < s <= scn.loading.end_strain:
-            raise ParameterError(f"output strain {s:g} is outside (0, end_strain = "
-                                 f"{scn.loading.end_strain:g}]")
-    return sorted(strains)
+    return sorted(s for s in strains if s <= scn.loading.end_strain)
 
 
-def simulate(scn: Scenario, problem=None, on_step=None, progress: Progress | None = None):
-    """Step `scn` to its end strain.  on_step(problem, row, info) is called at t = 0 (info None)
-    and after every accepted step; row holds time, strain, the problem's columns, dt, newton_its.
-    Returns (series dict of arrays, stepper)."""
+def series_columns(problem) -> tuple:
+    return ("time", "strain") + tuple(problem.series_columns) + ("dt", "newton_its")
+
+
+def simulate(scn: Scenario, problem=None, stepper=None, on_step=None,
+             progress: Progress | None = None):
+    """Step `scn` to its end strain.  on_step(problem, row, info) is called for the initial
+    state (info None, unless the stepper continues a run) and after every accepted step; row
+    holds time, strain, the problem's columns, dt, newton_its.  Returns (series, stepper),
+    series holding the rows of this call as numpy arrays."""
     problem = problem or build_problem(scn)
+    stepper = stepper or AdaptiveStepper(problem, stepper_options(scn))
     g = scn.loading.gdot
-    stepper = AdaptiveStepper(problem, stepper_options(scn))
-    columns = ("time", "strain") + tuple(problem.series_columns) + ("dt", "newton_its")
+    columns = series_columns(problem)
     series = {c: [] for c in columns}
 
     def record(info):
@@ -81,12 +100,13 @@ def simulate(scn: Scenario, problem=None, on_step=None, progress: Progress | Non
                    dt=info.dt if info else 0.0, newton_its=info.newton_its if info else 0)
         for c in columns:
             series[c].append(row[c])
-        if on_step is not None:
-            on_step(problem, row, info)
         if progress is not None:
             progress.update(row)
+        if on_step is not None:
+            on_step(problem, row, info)
 
-    record(None)
+    if stepper.state.steps == 0:
+        record(None)
     try:
         stepper.run(scn.loading.end_strain / g,
                     milestones=[s / g for s in milestone_strains(scn)],
@@ -104,49 +124,129 @@ def run(scn, out=None, overrides=None, force=False, quiet=False, comm=None) -> R
     """Run a scenario and write DIR/series.csv, DIR/summary.json, plots (and, for band and layer
     scenarios, DIR/fields.xdmf and DIR/profiles/).  out=None runs without writing files."""
     scn = resolve(scn, overrides)
-    milestone_strains(scn)
-    if scn.kind != "homogeneous" and comm is None:
-        from mpi4py import MPI
-        comm = MPI.COMM_WORLD
+    comm = _default_comm(scn, comm)
     rank = comm.rank if comm is not None else 0
     out = Path(out) if out is not None else None
     if out is not None and rank == 0:
         output.check_output_dir(out, force)
     problem = build_problem(scn, comm)
+    stepper = AdaptiveStepper(problem, stepper_options(scn))
     stage = None
-    writers = []
     if out is not None:
         stage = output.open_staging(out) if rank == 0 else None
-        if comm is not None:
-            stage = comm.bcast(stage, root=0)
-    t_wall = time.perf_counter()
+        stage = comm.bcast(stage, root=0) if comm is not None else stage
+    return _execute(scn, problem, stepper, out, stage, comm, quiet, prior=None)
+
+
+def resume(directory, quiet=False, comm=None) -> RunResult:
+    """Continue an interrupted run in DIR (or its staging directory, after a hard kill) from its
+    checkpoint; appends to series.csv and fields.xdmf and ends as `run` does."""
+    directory = Path(directory)
+    out = directory
+    if directory.name.startswith(".") and directory.name.endswith(".partial"):
+        out = directory.with_name(directory.name[1:-len(".partial")])
+    ckpt = directory / "checkpoint"
     try:
-        on_step = None
-        if stage is not None:
-            on_step, writers = _file_callbacks(scn, problem, stage, rank)
-        with _terminate_as_interrupt():
-            series, stepper = simulate(scn, problem, on_step=on_step,
-                                       progress=Progress(scn, quiet=quiet or rank != 0))
-        for w in writers:
-            w.close()
+        meta = checkpoint.read_meta(ckpt)
+    except FileNotFoundError:
+        raise ParameterError(f"no checkpoint in {directory}: only runs interrupted by a signal, "
+                             "or run with --checkpoint-every N, can be resumed") from None
+    scn = scenario_mod.from_options(meta["scenario"])
+    comm = _default_comm(scn, comm)
+    size, rank = (comm.size, comm.rank) if comm is not None else (1, 0)
+    if meta["ranks"] != size:
+        raise ParameterError(f"{directory} was checkpointed on {meta['ranks']} MPI ranks; resume "
+                             f"it on the same number (this is {size})")
+    problem = build_problem(scn, comm)
+    stepper = AdaptiveStepper(problem, stepper_options(scn))
+    checkpoint.restore(ckpt, comm, stepper, problem)
+    stage = output.staging_dir(out)
+    if rank == 0:
+        if directory != stage:
+            if stage.exists():
+                raise ParameterError(f"{stage} exists: another run of {out} is going on or was "
+                                     "killed; resume that one or remove it")
+            directory.rename(stage)
+        output.truncate_series(stage / "series.csv", meta["series_rows"])
+        if (stage / "fields.xdmf").exists():
+            from .band import truncate_xdmf
+            truncate_xdmf(stage / "fields.xdmf", meta["t"])
+    if comm is not None:
+        comm.barrier()
+    return _execute(scn, problem, stepper, out, stage, comm, quiet, prior=meta)
+
+
+def _default_comm(scn: Scenario, comm):
+    if scn.kind != "homogeneous" and comm is None:
+        from mpi4py import MPI
+        return MPI.COMM_WORLD
+    return comm
+
+
+def _execute(scn, problem, stepper, out, stage, comm, quiet, prior) -> RunResult:
+    """Step to the end, writing into stage; finish, or on a signal stop cleanly (see module)."""
+    rank = comm.rank if comm is not None else 0
+    writers, on_step = [], None
+    stop = _StopOnSignal(comm)
+    if stage is not None:
+        on_step, writers = _file_callbacks(scn, problem, stepper, stage, rank, comm, prior)
+    t_wall = time.perf_counter()
+
+    def on_step_and_signals(problem, row, info):
+        if on_step is not None:
+            on_step(problem, row, info)
+        if stop.requested():
+            raise _Stop
+
+    status, series = "complete", None
+    try:
+        with stop:
+            series, _ = simulate(scn, problem, stepper, on_step=on_step_and_signals,
+                                 progress=Progress(scn, quiet=quiet or rank != 0))
+    except _Stop:
+        status = "interrupted"
     except BaseException:
         for w in writers:
             w.close()
         if stage is not None and rank == 0:
-            output.discard_staging(stage)
+            if prior is None:
+                output.discard_staging(stage)
+            else:   # keep the outputs and checkpoint that the resumed run started from
+                output.finish_staging(stage, out)
         raise
-    wall = time.perf_counter() - t_wall
-    summary = _summary(scn, problem, stepper, series, wall)
-    if stage is not None:
-        if rank == 0:
-            output.write_json(stage / "summary.json", summary)
-            if scn.output.plots:
-                from . import plots
-                plots.plot_run(scn, series, stage, companions=_companions(scn))
-            output.finish_staging(stage, out)
-        if comm is not None:
-            comm.barrier()
-    return RunResult(scenario=scn, series=series, summary=summary, out=out)
+    for w in writers:
+        w.close()
+    wall = time.perf_counter() - t_wall + (prior or {}).get("wall_time_s", 0.0)
+    if stage is None:
+        if status == "interrupted":
+            raise RunInterrupted(None, stepper.state.t * scn.loading.gdot)
+        return RunResult(scenario=scn, series=series, summary=_summary(scn, problem, stepper,
+                                                                       series, wall, status),
+                         out=None)
+    if status == "interrupted":
+        _save_checkpoint(scn, problem, stepper, stage, comm, wall)
+    elif rank == 0:
+        output.discard_staging(stage / "checkpoint")    # a finished run needs none
+    full = output.read_series(stage / "series.csv") if rank == 0 else series
+    summary = _summary(scn, problem, stepper, full, wall, status)
+    if rank == 0:
+        output.write_json(stage / "summary.json", summary)
+        if scn.output.plots and status == "complete":
+            from . import plots
+            plots.plot_run(scn, full, stage, companions=_companions(scn))
+        output.finish_staging(stage, out)
+    if comm is not None:
+        comm.barrier()
+    if status == "interrupted":
+        raise RunInterrupted(out, stepper.state.t * scn.loading.gdot)
+    return RunResult(scenario=scn, series=full, summary=summary, out=out)
+
+
+def _save_checkpoint(scn, problem, stepper, stage, comm, wall):
+    rows = stepper.state.steps + 1       # series.csv rows: the initial state and every step
+    checkpoint.save(stage / "checkpoint", comm, stepper, problem,
+                    {"scenario": scenario_mod.to_options(scn), "series_rows": rows,
+                     "wall_time_s": wall})
 
 
 def _companions(scn: Scenario) -> dict:
@@ -158,50 +258,59 @@ def _companions(scn: Scenario) -> dict:
     return {f"{scn.name} (no breakage)": series}
 
 
-def _file_callbacks(scn, problem, stage: Path, rank: int):
-    """Callbacks writing series.csv, profiles and fields during the run."""
-    columns = ("time", "strain") + tuple(problem.series_columns) + ("dt", "newton_its")
+def _file_callbacks(scn, problem, stepper, stage: Path, rank: int, comm, prior):
+    """Callbacks writing series.csv, profiles, fields and checkpoints during the run."""
     writers = []
-    series_writer = output.SeriesWriter(stage / "series.csv", columns) if rank == 0 else None
-    if series_writer is not None:
+    series_writer = None
+    if rank == 0:
+        series_writer = output.SeriesWriter(stage / "series.csv", series_columns(problem),
+                                            append=prior is not None)
         writers.append(series_writer)
     field_writer = None
     if hasattr(problem, "field_writer"):
         field_writer = problem.field_writer(stage / "fields.xdmf")
         writers.append(field_writer)
-    profile_strains = set(scn.output.profiles)
-    field_strains = set(scn.output.output_strains)
     g = scn.loading.gdot
-    counter = {"steps": 0}
+    every_checkpoint = scn.output.checkpoint_every
+    t_wall = time.perf_counter()
+
+    def matches(strains, milestone):
+        return milestone is not None and any(math.isclose(s, milestone, rel_tol=1e-9)
+                                             for s in strains)
 
     def on_step(problem, row, info):
+        steps = stepper.state.steps
         if series_writer is not None:
             series_writer.write(row)
         milestone = info.milestone * g if info and info.milestone is not None else None
-        hit = next((s for s in profile_strains if milestone is not None
-                    and math.isclose(s, milestone, rel_tol=1e-9)), None)
-        if hit is not None:
-            prof = problem.profile()
-            if rank == 0:
-                output.write_profile(stage / "profiles", hit, prof)
+        for s in scn.output.profiles:
+            if matches([s], milestone):
+                prof = problem.profile()
+                if rank == 0:
+                    output.write_profile(stage / "profiles", s, prof)
         if field_writer is not None:
             every = scn.output.output_every
-            at_strain = milestone is not None and any(math.isclose(s, milestone, rel_tol=1e-9)
-                                                      for s in field_strains)
-            if info is None or at_strain or (every and counter["steps"] % every == 0) \
+            if info is None or matches(scn.output.output_strains, milestone) \
+                    or (every and steps % every == 0) \
                     or math.isclose(row["strain"], scn.loading.end_strain, rel_tol=1e-12):
                 field_writer.write(row["time"])
-        counter["steps"] += 1
+        if every_checkpoint and info is not None and steps % every_checkpoint == 0:
+            if series_writer is not None:
+                series_writer.flush()
+            if hasattr(field_writer, "sync"):
+                field_writer.sync()
+            wall = time.perf_counter() - t_wall + (prior or {}).get("wall_time_s", 0.0)
+            _save_checkpoint(scn, problem, stepper, stage, comm, wall)
 
     return on_step, writers
 
 
-def _summary(scn, problem, stepper, series, wall) -> dict:
+def _summary(scn, problem, stepper, series, wall, status) -> dict:
     st = stepper.state
     columns = list(series)
     return {
         "scenario": scn.name, "kind": scn.kind, "description": scn.description,
-        "status": "complete",
+        "status": status,
         "options": scn.options(),
         "columns": {c: output.UNITS.get(c, "?") for c in columns},
         "solver": {"integrator": stepper.options.method, "steps": st.steps,
@@ -212,23 +321,40 @@ def _summary(scn, problem, stepper, series, wall) -> dict:
     }
 
 
-class _terminate_as_interrupt:
-    """Treat SIGTERM like Ctrl-C, so that the files are closed the same way."""
+class _Stop(Exception):
+    """Raised between two steps when a stop was requested by a signal."""
+
+
+class _StopOnSignal:
+    """SIGINT and SIGTERM ask the run to stop after the step it is taking (agreed on by all
+    ranks); a second signal stops at once."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self, comm):
+        self.comm = comm
+        self._flag = False
+        self._old = {}
+
+    def _handler(self, signum, frame):
+        if self._flag:
+            raise KeyboardInterrupt
+        self._flag = True
+
+    def requested(self) -> bool:
+        if self.comm is not None and self.comm.size > 1:
+            return bool(self.comm.allreduce(int(self._flag)))
+        return self._flag
 
     def __enter__(self):
-        self._old = None
-        if sys.platform != "win32":
+        for sig in self.SIGNALS:
             try:
-                self._old = signal.signal(signal.SIGTERM, self._raise)
-            except ValueError:   # not the main thread
-                self._old = None
+                self._old[sig] = signal.signal(sig, self._handler)
+            except ValueError:       # not the main thread: no signal handling
+                pass
         return self
 
-    @staticmethod
-    def _raise(signum, frame):
-        raise KeyboardInterrupt
-
     def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGTERM, self._old)
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
         return False

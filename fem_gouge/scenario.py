@@ -73,9 +73,12 @@ class OutputOptions:
     output_every: int = _p(10, "-", "-", "-", "write fields every N accepted steps (0: only at "
                            "output_strains)", check="nonnegative")
     output_strains: tuple = _p((), "-", "1", "-", "also write fields at these strains", check="any")
-    profiles: tuple = _p((), "-", "1", "-", "write profiles/strain_<value>.csv at these strains",
+    profiles: tuple = _p((), "-", "1", "-", "write profiles/strain_<value>.csv at these strains (those past "
+                         "end_strain are skipped)",
                          check="any")
     plots: bool = _p(True, "-", "-", "-", "write PNG plots at the end of the run", check="any")
+    checkpoint_every: int = _p(0, "-", "-", "-", "write a checkpoint every N accepted steps (0: "
+                               "only when interrupted)", check="nonnegative")
 
 
 GROUPS = {"params": Params, "loading": Loading, "initial": InitialChi, "mesh": MeshOptions,
@@ -208,5 +211,15 @@ def from_dict(data: dict, source: str = "<dict>") -> Scenario:
     return Scenario(name=name, kind=kind, description=description, **groups)
 
 
-def strain_to_time(scn: Scenario, strain: float) -> float:
-    return strain / scn.loading.gdot
+def to_options(scn: Scenario) -> dict:
+    """A Scenario as plain data (JSON-able): name, kind, description and every option."""
+    return {"name": scn.name, "kind": scn.kind, "description": scn.description,
+            "options": scn.options()}
+
+
+def from_options(data: dict) -> Scenario:
+    """The inverse of to_options."""
+    options = {k: tuple(v) if isinstance(v, list) else v for k, v in data["options"].items()}
+    return Scenario(name=data["name"], kind=data["kind"],
+                    description=data.get("description", "")).with_options(**options)
+

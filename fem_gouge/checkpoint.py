@@ -1,0 +1,72 @@
+"""Checkpoints: everything needed to continue a run exactly where it stopped.
+
+A checkpoint is a folder DIR/checkpoint/ with meta.json (scenario, number of ranks, rows of
+series.csv and field snapshots written so far) and one rank<r>.npz per MPI rank holding that
+rank's stepper and problem state.  Files are written to temporary names and renamed, so a
+checkpoint is either the old one or the new one, never half of each.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .stepping import StepperState
+
+STEPPER_COUNTERS = ("steps", "rejected", "newton_failures", "newton_its")
+
+
+def _stepper_arrays(st: StepperState) -> dict:
+    out = {"stepper_t": st.t, "stepper_dt": st.dt,
+           "history_t": np.array([t for t, _ in st.history])}
+    for i, (_, u) in enumerate(st.history):
+        out[f"history_u{i}"] = u
+    for name in STEPPER_COUNTERS:
+        out[f"stepper_{name}"] = getattr(st, name)
+    return out
+
+
+def _stepper_state(data) -> StepperState:
+    history = [(float(t), np.array(data[f"history_u{i}"])) for i, t in enumerate(data["history_t"])]
+    return StepperState(t=float(data["stepper_t"]), dt=float(data["stepper_dt"]), history=history,
+                        **{name: int(data[f"stepper_{name}"]) for name in STEPPER_COUNTERS})
+
+
+def save(directory: Path, comm, stepper, problem, meta: dict):
+    """Write the checkpoint of the current accepted step (collective)."""
+    directory = Path(directory)
+    rank, size = (comm.rank, comm.size) if comm is not None else (0, 1)
+    if rank == 0:
+        directory.mkdir(exist_ok=True)
+    if comm is not None:
+        comm.barrier()
+    arrays = {**_stepper_arrays(stepper.state), **problem.checkpoint_state()}
+    tmp = directory / f"rank{rank}.tmp.npz"
+    np.savez(tmp, **arrays)
+    if comm is not None:
+        comm.barrier()
+    os.replace(tmp, directory / f"rank{rank}.npz")
+    if rank == 0:
+        with open(directory / "meta.tmp.json", "w") as f:
+            json.dump({**meta, "ranks": size, "t": stepper.state.t}, f, indent=2)
+        os.replace(directory / "meta.tmp.json", directory / "meta.json")
+    if comm is not None:
+        comm.barrier()
+
+
+def read_meta(directory: Path) -> dict:
+    path = Path(directory) / "meta.json"
+    if not path.exists():
+        raise FileNotFoundError(path)
+    return json.loads(path.read_text())
+
+
+def restore(directory: Path, comm, stepper, problem):
+    """Load this rank's state into a freshly built stepper and problem."""
+    rank = comm.rank if comm is not None else 0
+    with np.load(Path(directory) / f"rank{rank}.npz") as data:
+        data = dict(data)
+    problem.restore_state(data)
+    stepper.state = _stepper_state(data)

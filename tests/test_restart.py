@@ -1,0 +1,99 @@
+"""Checkpoint and restart: an interrupted run closes its files cleanly, says how to resume, and
+a resumed run equals an uninterrupted one to 1e-12."""
+import json
+import signal
+import subprocess
+import time
+
+import meshio
+import numpy as np
+import pytest
+
+from fem_gouge.output import read_series
+
+from conftest import FEM_GOUGE
+
+CASE = ["disorder-limited", "--set", "end_strain=0.3", "--set", "h_min=0.01", "--set", "h_max=0.05",
+        "--set", "output_every=20", "--quiet"]
+
+
+def _start(tmp_path, out, *extra):
+    return subprocess.Popen([str(FEM_GOUGE), "run", *CASE, "--out", out, *extra], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_rows(path, n, proc, timeout=300):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if path.exists() and sum(1 for _ in open(path)) > n:
+            return
+        assert proc.poll() is None, "the run ended before it could be interrupted"
+        time.sleep(0.05)
+    raise TimeoutError
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("full")
+    r = subprocess.run([str(FEM_GOUGE), "run", *CASE, "--out", "full"], cwd=tmp, capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stderr
+    return tmp / "full"
+
+
+def _assert_same_run(a, b):
+    sa, sb = read_series(a / "series.csv"), read_series(b / "series.csv")
+    assert list(sa) == list(sb) and len(sa["time"]) == len(sb["time"])
+    for c in sa:
+        np.testing.assert_allclose(sb[c], sa[c], rtol=1e-12, atol=1e-300, err_msg=c)
+    ra, rb = (meshio.xdmf.TimeSeriesReader(str(d / "fields.xdmf")) for d in (a, b))
+    ra.read_points_cells(), rb.read_points_cells()
+    assert ra.num_steps == rb.num_steps
+    ta, da, _ = ra.read_data(ra.num_steps - 1)
+    tb, db, _ = rb.read_data(rb.num_steps - 1)
+    assert ta == pytest.approx(tb, rel=1e-12)
+    for name in da:
+        np.testing.assert_allclose(db[name], da[name], rtol=1e-12, atol=1e-300, err_msg=name)
+
+
+def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, uninterrupted):
+    proc = _start(tmp_path, "run")
+    _wait_for_rows(tmp_path / ".run.partial" / "series.csv", 400, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert "resume with: fem-gouge resume run" in err
+    out = tmp_path / "run"
+    assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
+    rows = read_series(out / "series.csv")                 # valid CSV up to the last step
+    assert 400 < len(rows["time"]) < len(read_series(uninterrupted / "series.csv")["time"])
+    reader = meshio.xdmf.TimeSeriesReader(str(out / "fields.xdmf"))
+    reader.read_points_cells()
+    assert reader.num_steps >= 2 and reader.read_data(reader.num_steps - 1)[1]["a"].size > 0
+
+    r = subprocess.run([str(FEM_GOUGE), "resume", "run", "--quiet"], cwd=tmp_path,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "summary.json").read_text())["status"] == "complete"
+    assert not (out / "checkpoint").exists()
+    _assert_same_run(uninterrupted, out)
+
+
+def test_killed_run_resumes_from_its_last_periodic_checkpoint(tmp_path, uninterrupted):
+    proc = _start(tmp_path, "run", "--checkpoint-every", "100")
+    stage = tmp_path / ".run.partial"
+    _wait_for_rows(stage / "series.csv", 450, proc)
+    proc.kill()                                            # no chance to clean up
+    proc.wait()
+    meta = json.loads((stage / "checkpoint" / "meta.json").read_text())
+    assert meta["series_rows"] % 100 == 1                  # the initial row + N x 100 steps
+    r = subprocess.run([str(FEM_GOUGE), "resume", ".run.partial", "--quiet"], cwd=tmp_path,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert not stage.exists()
+    _assert_same_run(uninterrupted, tmp_path / "run")
+
+
+def test_resume_without_checkpoint_is_a_clear_error(cli, tmp_path, uninterrupted):
+    r = cli("resume", uninterrupted)
+    assert r.returncode == 2 and "no checkpoint" in r.stderr
