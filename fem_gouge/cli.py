@@ -61,6 +61,22 @@ def cmd_resume(args):
         print(f"{result.scenario.name}: resumed and finished; output in {result.out}/")
 
 
+def cmd_sweep(args):
+    from .sweep import sweep
+    kappa0s = {"both": (0.1, 0.0), "with": (0.1,), "without": (0.0,)}[args.breakage]
+    floats = lambda text: tuple(float(x) for x in text.split(",") if x.strip())  # noqa: E731
+    try:
+        chibars, gdots = floats(args.chibar), floats(args.gdot)
+    except ValueError:
+        raise ParameterError("--chibar and --gdot take comma-separated numbers") from None
+    out = Path(args.out) if args.out else Path("results") / "sweep"
+    sweep(args.base, chibars, gdots, kappa0s, out=out, overrides=_parse_sets(args.set),
+          chip_ratio=args.chip_ratio, jobs=args.jobs, force=args.force,
+          log=(lambda *a: None) if args.quiet else print)
+    if not args.quiet:
+        print(f"sweep: table {out / 'sweep.csv'}, map {out / 'regime_map.png'}")
+
+
 def _rank() -> int:
     if "mpi4py" in sys.modules:
         from mpi4py import MPI
@@ -88,6 +104,20 @@ def main(argv=None) -> int:
     p_run.add_argument("--checkpoint-every", type=int, metavar="N",
                        help="write a checkpoint every N steps (one is always written on Ctrl-C)")
     p_run.set_defaults(func=cmd_run)
+    p_sweep = sub.add_parser("sweep", help="regime map: band runs over chibar x gdot, classified")
+    p_sweep.add_argument("--base", default="disorder-limited", help="band scenario to vary")
+    p_sweep.add_argument("--chibar", default="0.045,0.055,0.065,0.075",
+                         help="initial compactivities, comma-separated")
+    p_sweep.add_argument("--gdot", default="0.01,0.1,1,10", help="strain rates (1/s), comma-separated")
+    p_sweep.add_argument("--breakage", choices=("both", "with", "without"), default="both")
+    p_sweep.add_argument("--chip-ratio", type=float, default=0.125,
+                         help="chip = ratio x chibar (the paper's 1/8)")
+    p_sweep.add_argument("--jobs", type=int, default=2, help="parallel processes")
+    p_sweep.add_argument("--set", action="append", metavar="NAME=VALUE")
+    p_sweep.add_argument("--out", help="output directory (default results/sweep)")
+    p_sweep.add_argument("--force", action="store_true")
+    p_sweep.add_argument("--quiet", action="store_true")
+    p_sweep.set_defaults(func=cmd_sweep)
     p_resume = sub.add_parser("resume", help="continue an interrupted run from its checkpoint")
     p_resume.add_argument("directory", help="the run's output directory")
     p_resume.add_argument("--quiet", action="store_true", help="no progress output")

@@ -112,6 +112,32 @@ def band_story(band: dict, homogeneous: dict, profiles: dict, path: Path, title:
     return _save(fig, Path(path))
 
 
+REGIME_STYLE = {"homogeneous": ("o", "tab:green"), "disorder-limited": ("s", "tab:red"),
+                "diffusion-limited": ("^", "tab:blue"), "failed": ("x", "black")}
+
+
+def regime_map(rows: list, path: Path, base=None) -> Path:
+    """The regime of each sweep run in the (gdot, chibar) plane, with and without breakage;
+    the paper's two band scenarios are circled."""
+    kappas = sorted({r["kappa0"] for r in rows}, reverse=True)
+    fig, axes = plt.subplots(1, len(kappas), figsize=(6 * len(kappas), 4.5), squeeze=False)
+    for ax, kappa0 in zip(axes[0], kappas):
+        for regime, (marker, color) in REGIME_STYLE.items():
+            pts = [(r["gdot"], r["chibar"]) for r in rows
+                   if r["kappa0"] == kappa0 and r["regime"] == regime]
+            if pts:
+                ax.scatter(*zip(*pts), marker=marker, color=color, s=90, label=regime)
+        for gdot, chibar, name in ((0.1, 0.055, "Sec. IX A"), (10.0, 0.065, "Sec. IX B")):
+            ax.scatter([gdot], [chibar], s=300, facecolors="none", edgecolors="k")
+            ax.annotate(name, (gdot, chibar), textcoords="offset points", xytext=(8, 8), fontsize=8)
+        ax.set_xscale("log")
+        ax.set_xlabel("imposed strain rate $\\dot\\gamma$ (1/s)")
+        ax.set_ylabel("initial compactivity $\\bar\\chi$")
+        ax.set_title(f"$\\kappa_0$ = {kappa0:g}" + (" (no breakage)" if kappa0 == 0 else ""))
+        ax.legend(fontsize=8)
+    return _save(fig, Path(path))
+
+
 def plot_run(scn, series: dict, directory: Path, companions: dict | None = None) -> list[Path]:
     """The PNG figures of one run, into directory; returns their paths."""
     directory = Path(directory)
