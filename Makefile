@@ -13,8 +13,10 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml tools/bootstrap.sh
 	bash tools/bootstrap.sh
 
+# the disorder-limited band with and without breakage beside the homogeneous runs, on 2 ranks
 demo: $(STAMP)
-	$(VENV)/bin/fem-gouge run disorder-limited --out results/disorder-limited --force
+	OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
+	    mpirun --oversubscribe -n 2 $(PY) demos/disorder_limited.py
 
 test: $(STAMP)
 	$(PY) -m pytest -q tests
