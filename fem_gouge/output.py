@@ -109,9 +109,12 @@ def truncate_series(path: Path, n_rows: int):
 
 def write_profile(directory: Path, strain: float, profile: dict):
     """profiles/strain_<value>.csv with columns y, chi, a, gdot_pl (and x in 2-D)."""
+    cols = list(profile)
+    bad = [c for c in cols if not all(math.isfinite(float(v)) for v in profile[c])]
+    if bad:      # as SeriesWriter: no NaN or Inf ever reaches an output file
+        raise FloatingPointError(f"non-finite {', '.join(bad)} in the profile at strain {strain:g}")
     directory.mkdir(exist_ok=True)
     path = directory / f"strain_{strain:g}.csv"
-    cols = list(profile)
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)

@@ -1,0 +1,107 @@
+"""Stability checks of a band run for the hard-case suite (tests/test_hard_cases.py,
+benchmarks/hard_cases.py).
+
+    outcome = checked_run(scn)            # steps scn to its end strain, checking every step
+    outcome.status                        # 'complete' or 'stopped' (runner.SolverError)
+    outcome.violations                    # [] when every invariant held
+
+A run must either complete with, at every accepted step and every node,
+    chi > 0,   0 < a <= a0,   a(t_{n+1}) <= a(t_n)  (eq:adot3: da/dt <= 0; to round-off),
+    finite fields and series, and the first law (eq:first_law) closed,
+or stop with runner.SolverError whose message says what failed and at which strain.  Any other
+exception propagates (a crash is a failure of the suite, not an outcome).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import runner
+from .energy import ENERGY_COLUMNS
+
+A_SLACK = 1e-12          # relative round-off allowed in a <= a0 and a(t_{n+1}) <= a(t_n)
+FIRST_LAW_TOL = 1e-9     # |W_pl - U_frac - W_comp - Q| / max(|W_pl|, 1 J/m^3)
+
+
+@dataclass
+class Outcome:
+    scenario: str
+    options: dict
+    status: str                       # 'complete' | 'stopped'
+    message: str = ""
+    end_strain: float = 0.0           # strain reached
+    steps: int = 0
+    rejected: int = 0
+    newton_its: int = 0
+    wall_s: float = 0.0
+    peak_stress: float = math.nan
+    final: dict = field(default_factory=dict)
+    violations: list = field(default_factory=list)
+
+
+def check_step(prof: dict, prev_a, a0: float, where: str) -> list:
+    """Invariant violations of one accepted state (profile arrays sorted by y)."""
+    out = []
+    chi, a = np.asarray(prof["chi"]), np.asarray(prof["a"])
+    for name in ("chi", "a", "gdot_pl"):
+        if not np.all(np.isfinite(prof[name])):
+            out.append(f"non-finite {name} {where}")
+    if np.any(chi <= 0):
+        out.append(f"chi <= 0 {where} (min {chi.min():.3g})")
+    if np.any(a <= 0) or np.any(a > a0 * (1 + A_SLACK)):
+        out.append(f"a outside (0, a0] {where} (range {a.min():.3g} .. {a.max():.3g})")
+    if prev_a is not None and np.any(a > prev_a * (1 + A_SLACK)):
+        i = int(np.argmax(a / prev_a))
+        out.append(f"a increased {where} at y = {prof['y'][i]:.4g} "
+                   f"(by {a[i] / prev_a[i] - 1:.2e} relative)")
+    return out
+
+
+def check_series(series: dict) -> list:
+    out = [f"non-finite series column {c}" for c, v in series.items()
+           if not np.all(np.isfinite(v))]
+    W, U, C, Q = (np.asarray(series[c]) for c in ENERGY_COLUMNS)
+    gap = np.abs(W - U - C - Q) / np.maximum(np.abs(W), 1.0)
+    if gap.size and gap.max() > FIRST_LAW_TOL:
+        out.append(f"first law not closed: relative gap {gap.max():.2e}")
+    return out
+
+
+def checked_run(scn, every: int = 1) -> Outcome:
+    """Run scn (a band scenario) with runner.simulate, checking every `every`-th accepted step."""
+    problem = runner.build_problem(scn)
+    g = scn.loading.gdot
+    a0 = scn.params.a0
+    state = {"prev_a": None, "n": 0, "violations": []}
+
+    def on_step(problem, row, info):
+        state["n"] += 1
+        if info is not None and state["n"] % every:
+            return
+        prof = problem.profile()
+        v = check_step(prof, state["prev_a"], a0, f"at strain {row['strain']:.6g}")
+        state["violations"] += v
+        state["prev_a"] = np.asarray(prof["a"]).copy()
+
+    t0 = time.perf_counter()
+    out = Outcome(scenario=scn.name, options={}, status="complete")
+    try:
+        series, stepper = runner.simulate(scn, problem=problem, on_step=on_step)
+    except runner.SolverError as exc:
+        out.status, out.message = "stopped", str(exc)
+        out.end_strain = problem.t * g
+        out.violations = state["violations"]
+        out.wall_s = time.perf_counter() - t0
+        return out
+    st = stepper.state
+    out.wall_s = time.perf_counter() - t0
+    out.end_strain = float(series["strain"][-1])
+    out.steps, out.rejected, out.newton_its = st.steps, st.rejected, st.newton_its
+    out.peak_stress = float(np.max(series["stress"]))
+    out.final = {c: float(series[c][-1]) for c in ("stress", "chi_center", "a_center",
+                                                    "band_width", "a_edge")}
+    out.violations = state["violations"] + check_series(series)
+    return out

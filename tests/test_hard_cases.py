@@ -1,0 +1,105 @@
+"""Hard cases, fast versions (issue 4): extreme loading rates, initial disorder, perturbation
+sharpness, breakage, diffusion, very coarse meshes and a huge first step, each on a coarse mesh
+past the stress peak.  Every run must complete with chi > 0, 0 < a <= a0, a non-increasing at
+every node, finite fields and the first law closed (fem_gouge.robustness), or stop with a
+runner.SolverError that says what failed and at which strain.  The slow versions (finer meshes,
+larger strains, both band scenarios) are in benchmarks/hard_cases.py."""
+import math
+
+import meshio
+import numpy as np
+import pytest
+
+from fem_gouge import output, runner, scenario
+from fem_gouge.robustness import check_series, check_step, checked_run
+
+COARSE = dict(end_strain=0.25, profiles=(), output_strains=(), plots=False, h_min=0.05,
+              h_max=0.2, rtol=1e-4)
+
+CASES = {
+    "gdot=1e-3": dict(gdot=1e-3),
+    "gdot=1e3": dict(gdot=1e3),
+    "chibar=0.04": dict(chibar=0.04, chip=0.04 / 8),
+    "chibar=0.09": dict(chibar=0.09, chip=0.09 / 8),
+    "k=100": dict(k=100.0),
+    "kappa0=1": dict(kappa0=1.0),
+    "D0=0": dict(D0=0.0),
+    "D0=1e5": dict(D0=1e5),
+    "2 cells": dict(h_min=1.0, h_max=1.0),
+    "huge first step": dict(dt_initial_strain=0.25, dt_max_strain=0.25),
+    "huge first step, euler": dict(dt_initial_strain=0.25, dt_max_strain=0.25,
+                                   integrator="euler"),
+}
+
+
+def scn_of(**options):
+    return scenario.load("disorder-limited").with_options(**dict(COARSE, **options))
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_hard_case_completes_with_invariants(case):
+    out = checked_run(scn_of(**CASES[case]))
+    assert out.status == "complete", out.message
+    assert out.violations == []
+    assert math.isclose(out.end_strain, COARSE["end_strain"], rel_tol=1e-12)
+    assert 0 < out.final["a_center"] <= scenario.load("disorder-limited").params.a0
+
+
+def test_impossible_step_floor_stops_with_a_clear_error():
+    out = checked_run(scn_of(dt_min=1.0))     # the first step (1e-3 s) is below the floor
+    assert out.status == "stopped"
+    assert "at strain 0" in out.message and "dt_min" in out.message
+    assert out.violations == []
+
+
+def test_newton_failure_at_fixed_step_names_the_strain():
+    """A fixed step (strain 5e-3) too long for the stress peak with strong breakage: Newton fails
+    there, and the run stops and says where and why, instead of writing a wrong state."""
+    out = checked_run(scn_of(fixed_dt=True, dt_initial_strain=5e-3, kappa0=1.0))
+    assert out.status == "stopped"
+    assert "failed at strain 0.1" in out.message and "Newton did not converge" in out.message
+    assert 0.1 < out.end_strain < 0.2
+    assert out.violations == []
+
+
+def test_checks_detect_violations():
+    """The checker itself: a growing a, a <= 0, chi <= 0, NaN and an open first law."""
+    y = np.array([-1.0, 0.0, 1.0])
+    good = dict(y=y, chi=np.full(3, 0.06), a=np.full(3, 1e-4), gdot_pl=np.zeros(3))
+    assert check_step(good, np.full(3, 1e-4), 1e-4, "") == []
+    grown = dict(good, a=np.array([1e-4, 0.9e-4, 1e-4]))
+    assert any("a increased" in v for v in check_step(grown, np.full(3, 0.8e-4), 1e-4, ""))
+    assert any("chi <= 0" in v for v in check_step(dict(good, chi=-good["chi"]), None, 1e-4, ""))
+    assert any("outside" in v for v in check_step(dict(good, a=2 * good["a"]), None, 1e-4, ""))
+    assert any("non-finite" in v for v in check_step(dict(good, gdot_pl=np.full(3, np.nan)),
+                                                    None, 1e-4, ""))
+    series = dict(plastic_work=np.array([0.0, 10.0]), fracture_energy=np.array([0.0, 1.0]),
+                  compaction_work=np.array([0.0, 2.0]), heat=np.array([0.0, 7.0]))
+    assert check_series(series) == []
+    assert any("first law" in v for v in check_series(dict(series, heat=np.array([0.0, 6.0]))))
+
+
+def test_outputs_of_a_hard_case_are_finite(tmp_path):
+    """All files of a strongly breaking run (kappa0 = 1): series, profiles and XDMF fields."""
+    scn = scn_of(kappa0=1.0, profiles=(0.2, 0.25), output_strains=(0.2, 0.25), output_every=20)
+    runner.run(scn, out=tmp_path / "run", quiet=True)
+    series = output.read_series(tmp_path / "run" / "series.csv")
+    assert all(np.all(np.isfinite(v)) for v in series.values())
+    profiles = sorted((tmp_path / "run" / "profiles").glob("*.csv"))
+    assert len(profiles) == 2
+    for p in profiles:
+        data = np.loadtxt(p, delimiter=",", skiprows=1)
+        assert np.all(np.isfinite(data))
+    with meshio.xdmf.TimeSeriesReader(str(tmp_path / "run" / "fields.xdmf")) as r:
+        r.read_points_cells()
+        assert r.num_steps >= 3
+        for k in range(r.num_steps):
+            _, data, _ = r.read_data(k)
+            assert all(np.all(np.isfinite(v)) for v in data.values())
+
+
+def test_profile_writer_refuses_non_finite_values(tmp_path):
+    prof = dict(y=np.array([0.0, 1.0]), chi=np.array([0.06, np.nan]))
+    with pytest.raises(FloatingPointError, match="chi"):
+        output.write_profile(tmp_path, 0.1, prof)
+    assert not (tmp_path / "strain_0.1.csv").exists()
