@@ -31,6 +31,11 @@ its maximum or its block-wise root mean square, is <= 1):
   makes f(u_n) = (u_n - u_{n-1})/dt_n exactly;
   BDF2: Milne's device, e = C/(C + P) |u_new - u_pred| with u_pred the quadratic extrapolation
   of the last three states, C u''' the method's local error and P u''' the extrapolation's.
+
+Why not PETSc TS, which has BDF and adaptivity: the same controller drives the 0-D problem (three
+numbers, no PETSc objects), it lands exactly on the output strains, and its whole state is a few
+arrays, so a checkpoint continues a run bit for bit; TS keeps its BDF history and adaptor state
+internal, where petsc4py 3.18 cannot save and restore them.
 """
 from __future__ import annotations
 
