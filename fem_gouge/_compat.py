@@ -131,10 +131,16 @@ def vertex_measure(mesh):
 
     FFCx 0.5.0 breaks the built-in "vertex" rule on intervals (representation.py returns the
     interval's points instead of assigning them), so on intervals the same trapezoidal rule is
-    given as a custom rule; triangles and tetrahedra use "vertex"."""
-    if mesh.ufl_cell().cellname() == "interval":
+    given as a custom rule; FFCx 0.5 has no vertex rule for quadrilaterals, so theirs (weight
+    1/4 per vertex) is custom too; triangles and tetrahedra use "vertex"."""
+    cellname = mesh.ufl_cell().cellname()
+    if cellname == "interval":
         md = {"quadrature_rule": "custom", "quadrature_degree": 1,
               "quadrature_points": ((0.0,), (1.0,)), "quadrature_weights": (0.5, 0.5)}
+    elif cellname == "quadrilateral":
+        md = {"quadrature_rule": "custom", "quadrature_degree": 1,
+              "quadrature_points": ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)),
+              "quadrature_weights": (0.25, 0.25, 0.25, 0.25)}
     else:
         md = {"quadrature_rule": "vertex", "quadrature_degree": 1}
     return ufl.Measure("dx", domain=mesh, metadata=md)
@@ -197,7 +203,35 @@ def cell_diameters(mesh) -> np.ndarray:
                       np.arange(n, dtype=np.int32))
 
 
+def cell_midpoints(mesh) -> np.ndarray:
+    """Midpoints (n, 3) of the locally owned cells."""
+    from dolfinx import mesh as dmesh
+    tdim = mesh.topology.dim
+    n = mesh.topology.index_map(tdim).size_local
+    return dmesh.compute_midpoints(mesh, tdim, np.arange(n, dtype=np.int32))
+
+
 def rectangle_mesh(comm, x0, y0, x1, y1, nx: int, ny: int):
     """Structured triangle mesh of [x0, x1] x [y0, y1] (tests and quick 2-D checks)."""
     from dolfinx import mesh as dmesh
     return dmesh.create_rectangle(comm, [np.array([x0, y0]), np.array([x1, y1])], [nx, ny])
+
+
+# --- point evaluation -----------------------------------------------------------------------------
+def first_colliding_cells(mesh, points: np.ndarray) -> np.ndarray:
+    """For each point (n, 3), a local cell containing it, or -1 (0.7+: bb_tree(mesh, tdim))."""
+    from dolfinx import geometry
+    tree = geometry.BoundingBoxTree(mesh, mesh.topology.dim)
+    candidates = geometry.compute_collisions(tree, points)
+    cells = geometry.compute_colliding_cells(mesh, candidates, points)
+    out = np.full(len(points), -1, dtype=np.int32)
+    for i in range(len(points)):
+        links = cells.links(i)
+        if len(links):
+            out[i] = links[0]
+    return out
+
+
+def eval_at(u, points: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Values (n, value size) of the Function u at points (n, 3) inside the local cells."""
+    return u.eval(points, cells)

@@ -68,7 +68,8 @@ class BandProblem:
             raise ParameterError(f"scenario {scn.name!r} has kind {scn.kind!r}; BandProblem "
                                  "needs kind = 'band'")
         self.scn, self.P, self.comm = scn, scn.params, comm
-        self.mesh = mesh if mesh is not None else mesh_mod.from_options(comm, scn.mesh)
+        self.mesh = mesh if mesh is not None else mesh_mod.from_options(
+            comm, scn.mesh, layer=scn.kind == "layer")
         self.L = scn.mesh.L
         self.forms = fm = BandForms(self.P, self.mesh, scn.loading.gdot)
         self.solver = BorderedSolver(fm, NewtonOptions.from_solver_options(scn.solver))
@@ -76,11 +77,13 @@ class BandProblem:
         self.n_f = self.solver.n_f
         self.owns_s = bool(self.solver.n_s)
 
-        # initial state: eq:x_init, a = a0, s = s_init
-        y = _compat.dof_coordinates(fm.V)[:, mesh_mod.y_axis(self.mesh)]
+        # initial state: eq:x_init (on a 2-D layer modulated along x), a = a0, s = s_init
+        xy = _compat.dof_coordinates(fm.V)
+        y = xy[:, mesh_mod.y_axis(self.mesh)]
         ini = scn.initial
         u = _compat.values(fm.u)
-        u[0::self.bs] = initial_chi(ini.chibar, ini.chip, ini.k, self.L, y)
+        u[0::self.bs] = initial_chi(ini.chibar, ini.chip, ini.k, self.L, y,
+                                    layer_mod.modulation(ini, self.mesh, xy[:, 0]))
         if fm.evolve_a:
             u[1::self.bs] = self.P.a0
         _compat.values(fm.u_n)[:] = u
@@ -105,6 +108,7 @@ class BandProblem:
                 self._exprs[name] = _compat.expression(expr, self.Q)
         self._n_q = _compat.owned_nodes(self.Q)
         self._y_q = _compat.dof_coordinates(self.Q)[:self._n_q, mesh_mod.y_axis(self.mesh)]
+        self._midline = layer_mod.MidLine(self.mesh) if _compat.gdim(self.mesh) == 2 else None
         self._update_fields()
         self.rejections = {}
 
@@ -244,7 +248,10 @@ class BandProblem:
         return self._s_acc
 
     def _gathered(self, names=("chi", "a", "gdot_pl")) -> dict:
-        """Nodal arrays of the accepted state sorted by y, on every rank."""
+        """Nodal arrays of the accepted state sorted by y, on every rank (2-D: along the
+        mid-line)."""
+        if self._midline is not None:
+            return self._midline.sample({n: self.fields[n] for n in names})
         local = np.vstack([self._y_q] + [_compat.values(self.fields[n])[:self._n_q]
                                          for n in names])
         allv = np.hstack(self.comm.allgather(local))

@@ -45,9 +45,10 @@ from .params import Params, ParameterError
 DIFFUSION_DEGREE = 2
 
 
-def initial_chi(chibar: float, chip: float, k: float, L: float, y):
-    """Initial compactivity chi(y, 0) = chibar + chip sech(k y / L) (eq:x_init)."""
-    return chibar + chip / np.cosh(k * np.asarray(y) / L)
+def initial_chi(chibar: float, chip: float, k: float, L: float, y, modulation=1.0):
+    """Initial compactivity chi(y, 0) = chibar + chip sech(k y / L) (eq:x_init); on a 2-D layer
+    the sech term times modulation = 1 + amplitude p(x) (fem_gouge.layer)."""
+    return chibar + chip * modulation / np.cosh(k * np.asarray(y) / L)
 
 
 def chi_rate_strong(P: Params, s, chi, a):

@@ -1,8 +1,11 @@
-"""Meshes of the gouge layer: the graded interval [-L, L] (gmsh source meshes/interval.geo) and a
-user's gmsh .msh file.  Meshes are made (or read) by gmsh on rank 0 and distributed by dolfinx.
+"""Meshes of the gouge layer: the graded interval [-L, L] (gmsh source meshes/interval.geo), the
+graded 2-D layer [0, W] x [-L, L] (meshes/layer.geo) and a user's gmsh .msh file.  Meshes are
+made (or read) by gmsh on rank 0 and distributed by dolfinx.
 
     mesh = interval_mesh(comm, L=1.0, h_min=2e-3, h_max=2e-2, fine_width=0.3)
+    mesh = layer_mesh(comm, W=0.5, L=1.0, h_min=1e-2, nx=50, cell_type="quadrilateral")
     mesh = from_options(comm, scn.mesh)        # the scenario's [mesh] table (msh_file honoured)
+    mesh = from_options(comm, scn.mesh, layer=True)   # ... for kind = "layer"
     mesh = read_msh(comm, "band.msh")
 
 The coordinate across the layer ("y") is the last geometric coordinate: x[0] on an interval,
@@ -20,6 +23,7 @@ from .params import ParameterError
 
 MESH_DIR = Path(__file__).resolve().parent.parent / "meshes"
 INTERVAL_GEO = MESH_DIR / "interval.geo"
+LAYER_GEO = MESH_DIR / "layer.geo"
 
 
 def y_axis(mesh) -> int:
@@ -67,29 +71,61 @@ def interval_mesh(comm=MPI.COMM_WORLD, L: float = 1.0, h_min: float = 2e-3, h_ma
     """Graded mesh of [-L, L] from meshes/interval.geo: h_min in |y| < fine_width, h_max far out,
     y = 0 a vertex.  Made on rank 0, distributed over comm."""
     check_interval_options(L, h_min, h_max, fine_width)
+    return _mesh_geo(comm, geo, dict(L=L, h_min=h_min, h_max=h_max, fine_width=fine_width), dim=1)
+
+
+CELL_TYPES = ("triangle", "quadrilateral")
+
+
+def layer_mesh(comm=MPI.COMM_WORLD, W: float = 0.5, L: float = 1.0, h_min: float = 1e-2,
+               h_max: float = 5e-2, fine_width: float = 0.3, nx: int = 0,
+               cell_type: str = "triangle", geo: Path = LAYER_GEO):
+    """Mesh of the layer [0, W] x [-L, L] from meshes/layer.geo, graded in y as interval_mesh.
+
+    nx > 0: structured, the graded interval extruded along x in nx layers (so every vertical line
+    of nodes is the 1-D mesh and an x-independent state is exactly representable); nx = 0:
+    unstructured, isotropic cells of the graded size.  cell_type 'triangle' or 'quadrilateral'.
+    Made on rank 0, distributed over comm."""
+    check_interval_options(L, h_min, h_max, fine_width)
+    if not (isinstance(W, (int, float)) and np.isfinite(W) and W > 0):
+        raise ParameterError(f"W = {W!r}: must be a finite number > 0")
+    if not (isinstance(nx, int) and nx >= 0):
+        raise ParameterError(f"nx = {nx!r}: must be an integer >= 0 (0: unstructured)")
+    if cell_type not in CELL_TYPES:
+        raise ParameterError(f"cell_type = {cell_type!r}: expected one of {', '.join(CELL_TYPES)}")
+    cells_y = 2.0 * L / h_min
+    cells = cells_y * nx if nx else cells_y * W / h_min * 2
+    if cells > 2e7:
+        raise ParameterError(f"h_min = {h_min}, nx = {nx}: about {cells:.2g} cells; refuse")
+    return _mesh_geo(comm, geo, dict(W=W, L=L, h_min=h_min, h_max=h_max, fine_width=fine_width,
+                                     nx=nx, quad=int(cell_type == "quadrilateral")), dim=2)
+
+
+def _mesh_geo(comm, geo: Path, parameters: dict, dim: int):
+    """Mesh the gmsh source `geo` (its ONELAB Parameters/<name> set from `parameters`) in
+    dimension dim on rank 0 and distribute it over comm."""
     if not Path(geo).exists():
-        raise ParameterError(f"gmsh source {geo} not found (fem_gouge must run from its source tree "
-                             "or have meshes/ installed beside the package)")
+        raise ParameterError(f"gmsh source {geo} not found (fem_gouge must run from its source "
+                             "tree or have meshes/ installed beside the package)")
     ok, err = True, ""
     if comm.rank == 0:
         with _Gmsh() as gmsh:
-            for name, value in (("L", L), ("h_min", h_min), ("h_max", h_max),
-                                ("fine_width", fine_width)):
+            for name, value in parameters.items():
                 gmsh.onelab.setNumber(f"Parameters/{name}", [float(value)])
             try:
                 gmsh.open(str(geo))
-                gmsh.model.mesh.generate(1)
+                gmsh.model.mesh.generate(dim)
             except Exception as exc:  # gmsh raises a bare Exception
                 ok, err = False, f"gmsh failed on {geo}: {exc}"
             ok, err = comm.bcast((ok, err), root=0)
             if not ok:
                 raise ParameterError(err)
-            mesh, _, _ = _compat.model_to_mesh(gmsh.model, comm, 0, gdim=1)
+            mesh, _, _ = _compat.model_to_mesh(gmsh.model, comm, 0, gdim=dim)
     else:
         ok, err = comm.bcast((ok, err), root=0)
         if not ok:
             raise ParameterError(err)
-        mesh, _, _ = _compat.model_to_mesh(None, comm, 0, gdim=1)
+        mesh, _, _ = _compat.model_to_mesh(None, comm, 0, gdim=dim)
     return mesh
 
 
@@ -138,8 +174,9 @@ def _inspect_msh(gmsh, path: Path, gdim):
     return None, g
 
 
-def from_options(comm, opts):
-    """The mesh of a scenario's [mesh] table (MeshOptions): its msh_file, or the graded interval."""
+def from_options(comm, opts, layer: bool = False):
+    """The mesh of a scenario's [mesh] table (MeshOptions): its msh_file, or the graded interval
+    (layer False) or the graded 2-D layer [0, W] x [-L, L] (layer True)."""
     if opts.msh_file:
         mesh = read_msh(comm, opts.msh_file)
         lo, hi = y_extent(mesh)
@@ -148,6 +185,9 @@ def from_options(comm, opts):
             raise ParameterError(f"msh_file {opts.msh_file}: spans y in [{lo:g}, {hi:g}], but "
                                  f"L = {opts.L:g} asks for [-L, L]")
         return mesh
+    if layer:
+        return layer_mesh(comm, opts.W, opts.L, opts.h_min, opts.h_max, opts.fine_width, opts.nx,
+                          opts.cell_type)
     return interval_mesh(comm, opts.L, opts.h_min, opts.h_max, opts.fine_width)
 
 

@@ -6,7 +6,8 @@ fem_gouge/scenarios/) with a name, a kind and option tables:
     description = "..."
     [params]    physical constants and model options  (fem_gouge.params.Params)
     [loading]   imposed strain rate, initial stress, end strain
-    [initial]   initial compactivity chi(y, 0) = chibar + chip sech(k y / L)  (eq:x_init)
+    [initial]   initial compactivity chi(y, 0) = chibar + chip sech(k y / L)  (eq:x_init);
+                on a 2-D layer the sech term times 1 + amplitude p(x) (fem_gouge.layer)
     [mesh]      geometry and grading (band and layer kinds)
     [solver]    time stepping and Newton options
     [output]    output cadence and profile strains
@@ -39,6 +40,18 @@ class InitialChi:
     chip: float = _p(0.0, "chi_p", "1", "eq:x_init", "amplitude of the sech perturbation",
                      check="nonnegative")
     k: float = _p(10.0, "k", "1", "eq:x_init", "perturbation sharpness: width L/k")
+    perturbation: str = _p("none", "-", "-", "eq:x_init", "2-D layer: the sech term times "
+                           "1 + amplitude p(x), p a 'cosine' mode or a 'random' field (unit "
+                           "variance)",
+                           check="choice", choices=("none", "cosine", "random"))
+    amplitude: float = _p(0.0, "epsilon", "1", "eq:x_init", "relative amplitude of p(x)",
+                          check="nonnegative")
+    wavenumber: float = _p(6.283185307179586, "k_x", "rad/m", "-",
+                           "cosine perturbation: p(x) = cos(k_x x)")
+    seed: int = _p(0, "-", "-", "-", "random perturbation: seed of its Fourier coefficients",
+                   check="nonnegative")
+    correlation_length: float = _p(0.1, "ell", "m", "-", "random perturbation: correlation "
+                                   "length of its Gaussian covariance exp(-dx^2/ell^2)")
 
 
 @dataclass(frozen=True)
@@ -48,6 +61,11 @@ class MeshOptions:
     h_max: float = _p(2e-2, "h_max", "m", "-", "coarsest cell size, far from the band")
     fine_width: float = _p(0.3, "fine_width", "m", "-",
                            "half-width of the zone |y| < fine_width meshed at h_min")
+    W: float = _p(0.5, "W", "m", "-", "2-D layer: length along the slip direction, x in [0, W]")
+    nx: int = _p(0, "n_x", "-", "-", "2-D layer: cells along x of a structured (extruded) mesh; "
+                 "0: unstructured isotropic cells", check="nonnegative")
+    cell_type: str = _p("triangle", "-", "-", "-", "2-D layer: 'triangle' or 'quadrilateral'",
+                        check="choice", choices=("triangle", "quadrilateral"))
     msh_file: str | None = _p(None, "-", "-", "-", "a user's gmsh .msh file instead of the built-in "
                               "mesh", check="any")
 

@@ -11,13 +11,24 @@ Why one monolithic AIJ matrix factored by MUMPS (and not a Schur/bordering elimi
 * it is one exact Newton step per iteration with one factorisation and one solve; bordering
   needs two solves against J_ff and an extra scalar division, and loses accuracy when the
   Schur complement J_ss - J_sf J_ff^-1 J_fs is small (which is exactly the stress peak);
-* PETSc sees the whole Jacobian, so -snes_test_jacobian, -ksp_view etc. work, and the later
+* PETSc sees the whole Jacobian, so -snes_test_jacobian, -ksp_view etc. work, and the
   'krylov' option is a PCFIELDSPLIT over the two index sets of index_sets() (fields, s);
 * the dense border (one row and one column) costs MUMPS nothing worth mentioning: its ordering
   eliminates the dense node last.
 The global numbering is dolfinx's for the fields (blocked per node) and N_f for s, owned by the
 last rank, so no renumbering is needed; the field block is copied row-wise (CSR) from the
 dolfinx matrix into the bordered matrix, whose sparsity is fixed once.
+
+Linear solvers (NewtonOptions.linear_solver, the scenario option of the same name).
+* 'lu' (default): KSPPREONLY + sparse LU of the bordered matrix.  Exact, robust at the stress
+  peak, the right choice for 1-D bands and 2-D layers up to ~1e5 cells; its fill and time grow
+  faster than linearly with the mesh (nested dissection: ~N^1.5 work in 2-D).
+* 'krylov': FGMRES on the bordered matrix preconditioned by PCFIELDSPLIT (Schur, full
+  factorisation) over (fields, s): the field block J_ff by one hypre BoomerAMG V-cycle, the 1x1
+  Schur complement S = J_ss - J_sf J_ff^-1 J_fs (J_ff^-1 that V-cycle) by one GMRES step, which
+  is exact for a 1x1 operator.  Memory and work per iteration linear in N; the choice for large
+  2-D layers (>~1e5 cells) and for runs on several ranks.  The linear tolerance KRYLOV_RTOL
+  keeps the Newton iterations those of the exact solve.
 
 Scaling.  Newton runs on dimensionless unknowns x = u / scale (chi/chi_hat0, a/a0, s/s0) and
 dimensionless residuals dt R_i / (w_i scale_i) (w_i = lumped mass of node i; for s: dt R_s/s0),
@@ -46,13 +57,15 @@ from petsc4py import PETSc
 from . import _compat
 from .params import ParameterError
 
+KRYLOV_RTOL = 1e-9   # relative residual reduction of one Krylov solve
+
 
 @dataclass(frozen=True)
 class NewtonOptions:
     rtol: float = 1e-10          # relative residual reduction
     atol: float = 1e-13          # absolute floor on the dimensionless residual 2-norm
     max_it: int = 30
-    linear_solver: str = "lu"    # 'lu' (MUMPS); 'krylov' is reserved for the 2-D layer
+    linear_solver: str = "lu"    # 'lu' (sparse LU) or 'krylov' (FGMRES + fieldsplit/BoomerAMG)
     line_search: str = "basic"   # 'basic' (full step after the positivity pre-check) or 'bt'
 
     @classmethod
@@ -65,11 +78,7 @@ class BorderedSolver:
     """Newton (PETSc SNES) for one backward Euler step of a BandForms system."""
 
     def __init__(self, forms, options: NewtonOptions = NewtonOptions()):
-        if options.linear_solver == "krylov":
-            raise NotImplementedError(
-                "linear_solver = 'krylov' is not implemented yet (planned: GMRES with a "
-                "PCFIELDSPLIT over (fields, s) and hypre on the field block); use 'lu'")
-        if options.linear_solver != "lu":
+        if options.linear_solver not in ("lu", "krylov"):
             raise ParameterError(f"linear_solver = {options.linear_solver!r}: expected 'lu' or "
                                  "'krylov'")
         if options.line_search not in ("bt", "basic"):
@@ -231,9 +240,9 @@ class BorderedSolver:
     _count = 0
 
     def _make_snes(self):
-        """SNES newtonls + line search, KSP preonly + LU (PETSc's on one rank, MUMPS on several).
-        Options prefix fem_gouge_band<N>_, so PETSc command-line options can still adjust one
-        solver."""
+        """SNES newtonls + line search, KSP preonly + LU (PETSc's on one rank, MUMPS on several)
+        or, for 'krylov', the solver of _krylov_options.  Options prefix fem_gouge_band<N>_, so
+        PETSc command-line options can still adjust one solver."""
         BorderedSolver._count += 1
         prefix = f"fem_gouge_band{BorderedSolver._count}_"
         o = self.options
@@ -258,10 +267,34 @@ class BorderedSolver:
             pc.setFactorOrdering("nd")
         else:
             pc.setFactorSolverType("mumps")
+        if o.linear_solver == "krylov":      # replaces the LU set above (options database wins)
+            for key, value in self._krylov_options().items():
+                opts[prefix + key] = value
+            if self.has_s:
+                pc.setType("fieldsplit")
+                pc.setFieldSplitIS(*zip(("f", "s"), self.index_sets()))
         snes.setFromOptions()
         snes.setLineSearchPreCheck(self._positivity_precheck)
         snes.setErrorIfNotConverged(False)
         return snes
+
+    def _krylov_options(self) -> dict:
+        """PETSc options (without prefix) of the 'krylov' linear solver: FGMRES, PCFIELDSPLIT
+        Schur over (fields 'f', stress 's') with BoomerAMG on the field block; without an s
+        unknown BoomerAMG on the whole matrix."""
+        amg = {"pc_type": "hypre", "pc_hypre_type": "boomeramg"}
+        base = {"ksp_type": "fgmres", "ksp_gmres_restart": "100", "ksp_rtol": str(KRYLOV_RTOL),
+                "ksp_atol": str(1e-3 * self.options.atol), "ksp_max_it": "1000"}
+        if not self.has_s:
+            return {**base, **amg}
+        split = {"pc_type": "fieldsplit", "pc_fieldsplit_type": "schur",
+                 "pc_fieldsplit_schur_fact_type": "full",
+                 "pc_fieldsplit_schur_precondition": "selfp",
+                 "fieldsplit_f_ksp_type": "preonly",
+                 "fieldsplit_s_ksp_type": "gmres", "fieldsplit_s_ksp_max_it": "1",
+                 "fieldsplit_s_pc_type": "jacobi"}
+        split.update({"fieldsplit_f_" + k: v for k, v in amg.items()})
+        return {**base, **split}
 
     def _positivity_precheck(self, x, y):
         """Halve the Newton step (PETSc: x_new = x - lambda y) until chi, a > 0 everywhere."""
@@ -294,8 +327,8 @@ class BorderedSolver:
         return True, its, ""
 
     def index_sets(self):
-        """(fields, s) PETSc index sets of the Newton vector: the split for a future
-        PCFIELDSPLIT ('krylov'); the s set is empty without an s unknown."""
+        """(fields, s) PETSc index sets of the Newton vector: the PCFIELDSPLIT split of
+        'krylov'; the s set is empty without an s unknown (and on all but the last rank)."""
         fields = PETSc.IS().createStride(self.n_f, first=self.f0, step=1, comm=self.comm)
         s = PETSc.IS().createStride(self.n_s, first=self.N_f, step=1, comm=self.comm)
         return fields, s

@@ -67,12 +67,21 @@ def test_jacobian_matches_finite_differences(case):
         assert np.abs(J[:-1, :-1] - Jfd[:-1, :-1])[off].max() <= 1e-5 * ref
 
 
-def test_krylov_is_a_clear_error_for_now_and_index_sets_split_the_unknowns():
+def test_krylov_newton_step_matches_lu_and_index_sets_split_the_unknowns():
+    from fem_gouge.params import ParameterError
     from fem_gouge.solver import NewtonOptions
-    mesh = interval_mesh(MPI.COMM_WORLD, L=1.0, h_min=0.1, h_max=0.2, fine_width=0.3)
-    fm = BandForms(Params(), mesh, gdot=0.1)
-    with pytest.raises(NotImplementedError, match="krylov"):
-        BorderedSolver(fm, NewtonOptions(linear_solver="krylov"))
-    solver = BorderedSolver(fm)
+    mesh = interval_mesh(MPI.COMM_WORLD, L=1.0, h_min=0.05, h_max=0.2, fine_width=0.3)
+    P = Params(D0=1e8)
+    with pytest.raises(ParameterError, match="linear_solver"):
+        BorderedSolver(BandForms(P, mesh, gdot=0.1), NewtonOptions(linear_solver="cg"))
+    x = {}
+    for name in ("lu", "krylov"):
+        fm = BandForms(P, mesh, gdot=0.1)
+        solver = BorderedSolver(fm, NewtonOptions(linear_solver=name, max_it=1))
+        _state(fm, P)
+        solver.solve()                                  # one Newton step from the state
+        x[name] = solver.x.array_r.copy()
+    assert solver.total_its == 1 and solver.total_linear > 1      # Krylov iterations counted
+    np.testing.assert_allclose(x["krylov"], x["lu"], rtol=1e-8, atol=1e-10)
     f, s = solver.index_sets()
     assert f.getSize() + s.getSize() == solver.N and s.getSize() == 1

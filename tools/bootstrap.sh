@@ -8,7 +8,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 DEBS="python3-dolfinx python3-gmsh python3-meshio python3-h5py python3-scipy python3-matplotlib python3-venv
-      python3-pip libgl1 libxrender1 openmpi-bin"
+      python3-pip libgl1 libxrender1 libegl1 libegl-mesa0 libgl1-mesa-dri openmpi-bin"
+# (libegl1, libegl-mesa0, libgl1-mesa-dri: the vtk wheel renders off screen through EGL + Mesa's
+#  software rasteriser when there is no X display)
 missing=""
 for pkg in $DEBS; do
     dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing="$missing $pkg"

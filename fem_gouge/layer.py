@@ -1,0 +1,130 @@
+"""The 2-D gouge layer [0, W] x [-L, L] (issue 5): its initial perturbation along x and the
+sampling of fields along the mid-line x = W/2.  The equations are the 1-D ones of
+fem_gouge.forms, unchanged: grad/dot make them dimension independent, the chi and a laws are
+pointwise, and the stress stays one uniform unknown driven by the domain mean of gdot_pl
+(eq:sdot2) -- the thin-layer assumption: the layer is thin against the elastic surroundings,
+whose loading is uniform along x.
+
+Initial compactivity (eq:x_init extruded along x, its sech term modulated):
+
+    chi(x, y, 0) = chibar + chip sech(k y / L) (1 + amplitude p(x - x_0))
+
+    perturbation 'none'    p = 0
+                 'cosine'  p = cos(k_x x)                          (k_x: option wavenumber)
+                 'random'  p = sum_m sqrt(S_m) (alpha_m cos(q_m x) + beta_m sin(q_m x)) / norm,
+                           q_m = pi m / W, m = 1..M, S_m = exp(-q_m^2 ell^2 / 4), alpha_m, beta_m
+                           standard normal from numpy's default_rng(seed), norm^2 = sum S_m:
+                           a smooth stationary field of unit variance and covariance
+                           ~ exp(-dx^2 / ell^2) (ell: option correlation_length); a function of
+                           the coordinate only, so identical on any number of ranks.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from mpi4py import MPI
+
+from . import _compat
+from .mesh import y_extent
+from .params import ParameterError
+
+SPECTRUM_CUTOFF = 1e-16     # modes with S_m below this times S_0 are dropped
+MAX_MODES = 100_000
+
+
+def x_extent(mesh) -> tuple[float, float]:
+    """(min x, max x) over the whole mesh (collective)."""
+    x = mesh.geometry.x[:, 0]
+    comm = _compat.mesh_comm(mesh)
+    lo = comm.allreduce(float(x.min()) if x.size else np.inf, op=MPI.MIN)
+    hi = comm.allreduce(float(x.max()) if x.size else -np.inf, op=MPI.MAX)
+    return lo, hi
+
+
+def random_field(x, W: float, correlation_length: float, seed: int) -> np.ndarray:
+    """The 'random' p(x) of the module docstring at the coordinates x (measured from x_0)."""
+    ell = float(correlation_length)
+    q_max = 2.0 * math.sqrt(-math.log(SPECTRUM_CUTOFF)) / ell
+    M = max(1, math.ceil(q_max * W / math.pi))
+    if M > MAX_MODES:
+        raise ParameterError(f"correlation_length = {ell:g}: {M} Fourier modes on W = {W:g}; "
+                             f"at most {MAX_MODES}")
+    q = math.pi * np.arange(1, M + 1) / W
+    amp = np.exp(-(q * ell) ** 2 / 8.0)                  # sqrt(S_m)
+    rng = np.random.default_rng(int(seed))
+    alpha, beta = rng.standard_normal(M), rng.standard_normal(M)
+    x = np.asarray(x, dtype=float)
+    phase = np.outer(x, q)
+    # a row-wise sum (not a BLAS product, whose rounding depends on the number of rows), so
+    # that each value is bitwise the same however the points are split over ranks
+    p = (np.cos(phase) * (amp * alpha) + np.sin(phase) * (amp * beta)).sum(axis=1)
+    return p / math.sqrt(float(np.sum(amp ** 2)))
+
+
+def perturbation(ini, x, W: float) -> np.ndarray:
+    """p(x) of the scenario's [initial] table at x measured from the left edge."""
+    if ini.perturbation == "cosine":
+        return np.cos(ini.wavenumber * np.asarray(x, dtype=float))
+    if ini.perturbation == "random":
+        return random_field(x, W, ini.correlation_length, ini.seed)
+    return np.zeros(np.shape(x))
+
+
+def modulation(ini, mesh, x) -> np.ndarray | float:
+    """1 + amplitude p(x - x_0) at the node x-coordinates x of a 2-D layer mesh (1.0 without a
+    perturbation); ParameterError if it is negative somewhere (chi would drop below chibar) or
+    if a perturbation is asked for on a 1-D mesh.  Collective on 2-D meshes."""
+    if ini.perturbation == "none" or ini.amplitude == 0.0:
+        return 1.0
+    if _compat.gdim(mesh) != 2:
+        raise ParameterError(f"perturbation = {ini.perturbation!r} needs a 2-D layer "
+                             "(kind = 'layer')")
+    x0, x1 = x_extent(mesh)
+    m = 1.0 + ini.amplitude * perturbation(ini, np.asarray(x) - x0, x1 - x0)
+    low = _compat.mesh_comm(mesh).allreduce(float(m.min()) if m.size else np.inf, op=MPI.MIN)
+    if low < 0.0:
+        raise ParameterError(f"amplitude = {ini.amplitude:g}: 1 + amplitude p(x) reaches "
+                             f"{low:.3g} < 0; lower it")
+    return m
+
+
+class MidLine:
+    """Point values of P1 fields along the mid-line x = (x_min + x_max)/2 of a 2-D layer, at the
+    y of the nodes on the left edge x = x_min (the graded 1-D node set; on a structured mesh with
+    an even nx the mid-line nodes themselves).  Each point is evaluated by the lowest rank that
+    holds a cell containing it and summed over ranks (exact: the others add zeros), so every rank
+    gets the same values for any partition."""
+
+    def __init__(self, mesh):
+        self.comm = comm = _compat.mesh_comm(mesh)
+        x0, x1 = x_extent(mesh)
+        y0, y1 = y_extent(mesh)
+        scale = max(abs(x0), abs(x1), abs(y0), abs(y1), 1.0)     # the same on every rank
+        xy = mesh.geometry.x
+        edge = xy[np.abs(xy[:, 0] - x0) <= 1e-12 * scale, 1]
+        y = np.unique(np.round(np.concatenate(comm.allgather(edge)) / scale, 12)) * scale
+        self.x = 0.5 * (x0 + x1)
+        self.y = y
+        self.points = np.column_stack([np.full_like(y, self.x), y, np.zeros_like(y)])
+        cells = _compat.first_colliding_cells(mesh, self.points)
+        holder = np.where(cells >= 0, comm.rank, comm.size).astype(np.int32)
+        first = np.empty_like(holder)
+        comm.Allreduce(holder, first, op=MPI.MIN)
+        if np.any(first == comm.size):
+            raise ParameterError("the mid-line x = W/2 leaves the mesh")
+        self._mine = np.flatnonzero(first == comm.rank)
+        self._cells = cells[self._mine]
+
+    def sample(self, functions: dict) -> dict:
+        """{"y": y, name: values along the line} for scalar Functions {name: u} (collective)."""
+        local = np.zeros((len(functions), len(self.y)))
+        for i, u in enumerate(functions.values()):
+            if len(self._mine):
+                local[i, self._mine] = _compat.eval_at(u, self.points[self._mine],
+                                                       self._cells)[:, 0]
+        total = np.empty_like(local)
+        self.comm.Allreduce(local, total, op=MPI.SUM)
+        out = {"y": self.y.copy()}
+        out.update({name: total[i] for i, name in enumerate(functions)})
+        return out
