@@ -29,7 +29,6 @@ FIRST_LAW_TOL = 1e-9     # |W_pl - U_frac - W_comp - Q| / max(|W_pl|, 1 J/m^3)
 @dataclass
 class Outcome:
     scenario: str
-    options: dict
     status: str                       # 'complete' | 'stopped'
     message: str = ""
     end_strain: float = 0.0           # strain reached
@@ -87,7 +86,7 @@ def checked_run(scn, every: int = 1) -> Outcome:
         state["prev_a"] = np.asarray(prof["a"]).copy()
 
     t0 = time.perf_counter()
-    out = Outcome(scenario=scn.name, options={}, status="complete")
+    out = Outcome(scenario=scn.name, status="complete")
     try:
         series, stepper = runner.simulate(scn, problem=problem, on_step=on_step)
     except runner.SolverError as exc:

@@ -1,0 +1,390 @@
+"""Work-precision study of fem_gouge against the independent FV reference (GitHub issue 4).
+
+    .venv/bin/python benchmarks/work_precision.py            # full ladder, 3 repeats (~15 min)
+    .venv/bin/python benchmarks/work_precision.py --quick    # small ladder, 1 repeat (a smoke run)
+
+For the disorder-limited and the diffusion-limited band (with breakage, kappa0 = 0.1, to strain
+0.5) it runs
+
+* fem_gouge (runner.simulate) over a ladder of meshes (h_min, h_max) and time tolerances rtol,
+  with the variable-step BDF2 and with backward Euler;
+* the scenarios' defaults as they stand in fem_gouge/scenarios/*.toml ("default" rows);
+* the FV reference (fem_gouge.reference, SciPy BDF) over its own ladder of n_cells and rtol;
+* the "truth": the FV reference at TRUTH = (n_cells, rtol), whose own error is estimated from
+  TRUTH_CHECK runs (coarser cells and looser rtol, Richardson extrapolation in n);
+* Richardson extrapolation of fem_gouge itself in time: fixed-step BDF2 at dt, dt/2, dt/4 on one
+  mesh, the observed order and the extrapolated values against the truth;
+* the whole-process peak memory (ru_maxrss) of the default disorder-limited run with all its
+  output files, in a fresh process (fem-gouge run).
+
+Errors (each solver at its own output points; the truth is interpolated linearly on its 5001
+output strains):
+    err_s     = max_i |s(gamma_i) - s_truth(gamma_i)| / max_gamma s_truth   (over all steps i)
+    err_a@g   = |a_center(g) / a_center_truth(g) - 1|,  g = 0.2, 0.3, 0.5   (same for chi_center)
+    err_bw    = |band_width(0.3) / band_width_truth(0.3) - 1|
+The FEM lands exactly on g (milestones); the FV values are those of solve_ivp's dense output.
+
+Wall times are medians over --repeats runs.  FEM: "solve" is runner.simulate alone; "setup" is
+runner.build_problem (gmsh mesh, forms loaded from the FFCx/JIT cache, matrices, SNES); a
+warm-up build before the timed runs keeps the first-ever JIT compilation out of both.  FV:
+"solve" is solve_ivp alone (ReferenceResult.wall_time), "total" the whole solve_reference call.
+
+Writes benchmarks/results.json (key "work_precision" only; other keys are kept) and
+benchmarks/work_precision.png (error against wall time, both solvers on the same axes).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fem_gouge import output, reference, runner, scenario
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results.json"
+KEY = "work_precision"
+
+SCENARIOS = ("disorder-limited", "diffusion-limited")
+END_STRAIN = 0.5
+CHECK_STRAINS = (0.2, 0.3, 0.5)
+WIDTH_STRAIN = 0.3
+ACCURACY = {"err_s": 1e-3, "err_a@0.3": 1e-2}   # the accuracy the default must reach
+
+MESHES = [(3.2e-2, 0.32), (1.6e-2, 0.16), (8e-3, 8e-2), (2e-3, 2e-2)]
+RTOLS = (1e-4, 3e-5, 1e-5, 1e-6)
+EULER = [((1.6e-2, 0.16), 1e-4), ((1.6e-2, 0.16), 1e-5), ((1.6e-2, 0.16), 3e-6)]
+REF_LADDER = [(n, rt) for n in (25, 50, 100, 200, 400) for rt in (1e-4, 1e-5, 1e-6, 1e-8)]
+TRUTH = (1601, 1e-10)
+TRUTH_CHECK = [(401, 1e-10), (801, 1e-10), (1601, 1e-9)]
+RICHARDSON = dict(mesh=(1.6e-2, 0.16), dt_strain=(2e-4, 1e-4, 5e-5))
+
+QUICK = dict(MESHES=[(1.6e-2, 0.16), (2e-3, 2e-2)], RTOLS=(1e-4, 3e-5), EULER=[((1.6e-2, 0.16), 1e-5)],
+             REF_LADDER=[(50, 1e-5), (200, 1e-6)], TRUTH=(801, 1e-9), TRUTH_CHECK=[(401, 1e-9)],
+             RICHARDSON=dict(mesh=(1.6e-2, 0.16), dt_strain=(1e-3, 5e-4, 2.5e-4)))
+
+
+def base_scenario(name: str, **options):
+    """The built-in scenario to END_STRAIN, landing on the check strains, no profiles or plots."""
+    return scenario.load(name).with_options(end_strain=END_STRAIN, profiles=(),
+                                            output_strains=CHECK_STRAINS, plots=False, **options)
+
+
+# --- errors --------------------------------------------------------------------------------------
+def errors(strain, stress, values: dict, truth) -> dict:
+    """The error measures of the module docstring.  values[(name, g)] = value at strain g."""
+    s_ref = np.interp(strain, truth.strain, truth.stress)
+    out = {"err_s": float(np.max(np.abs(np.asarray(stress) - s_ref)) / np.max(truth.stress))}
+    for (name, g), v in values.items():
+        key = {"a_center": "err_a", "chi_center": "err_chi", "band_width": "err_bw"}[name]
+        out[f"{key}@{g:g}"] = float(abs(v / truth.at(g, name) - 1.0))
+    return out
+
+
+def meets(row: dict, accuracy=ACCURACY) -> bool:
+    return all(row[k] <= v for k, v in accuracy.items())
+
+
+def _wanted():
+    return [(n, g) for g in CHECK_STRAINS for n in ("a_center", "chi_center")] \
+        + [("band_width", WIDTH_STRAIN)]
+
+
+# --- runs ----------------------------------------------------------------------------------------
+def run_fem(scn, truth, repeats: int) -> dict:
+    """fem_gouge on scn: medians of setup and solve time over `repeats`, counts, errors."""
+    runner.build_problem(scn)                       # warm-up: JIT cache, gmsh
+    setups, solves = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        problem = runner.build_problem(scn)
+        t1 = time.perf_counter()
+        series, stepper = runner.simulate(scn, problem=problem)
+        t2 = time.perf_counter()
+        setups.append(t1 - t0)
+        solves.append(t2 - t1)
+    st = stepper.state
+    strain = series["strain"]
+    values = {}
+    for name, g in _wanted():
+        i = int(np.argmin(np.abs(strain - g)))
+        if not np.isclose(strain[i], g, rtol=1e-9):
+            raise RuntimeError(f"strain {g} is not an output strain of the run")
+        values[(name, g)] = float(series[name][i])
+    row = dict(solver="fem_gouge", integrator=scn.solver.integrator, rtol=scn.solver.rtol,
+               h_min=scn.mesh.h_min, h_max=scn.mesh.h_max, cells=problem.stats()["cells"],
+               fixed_dt=scn.solver.fixed_dt, dt_strain=scn.solver.dt_initial_strain,
+               setup_s=statistics.median(setups), solve_s=statistics.median(solves),
+               solve_runs_s=solves, steps=st.steps, rejected=st.rejected,
+               newton_its=st.newton_its, newton_failures=st.newton_failures,
+               ms_per_step=1e3 * statistics.median(solves) / max(st.steps, 1),
+               peak_stress=float(series["stress"].max()))
+    row["total_s"] = row["setup_s"] + row["solve_s"]
+    row.update({f"{n}@{g:g}": v for (n, g), v in values.items()})
+    if truth is not None:
+        row.update(errors(strain, series["stress"], values, truth))
+    return row
+
+
+def solve_fv(scn, n, rtol, profile=False):
+    return reference.solve_reference(scn, n_cells=n, rtol=rtol, atol=rtol * 1e-2,
+                                     strains=np.linspace(0.0, END_STRAIN, 5001 if profile else 501),
+                                     profile_strains=())
+
+
+def run_fv(scn, n, rtol, truth, repeats: int) -> dict:
+    solves, totals = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = solve_fv(scn, n, rtol)
+        totals.append(time.perf_counter() - t0)
+        solves.append(r.wall_time)
+    if not r.success:
+        return dict(solver="fv_reference", n_cells=n, rtol=rtol, failed=r.message)
+    values = {(name, g): r.at(g, name) for name, g in _wanted()}
+    row = dict(solver="fv_reference", n_cells=n, rtol=rtol, atol=rtol * 1e-2,
+               solve_s=statistics.median(solves), total_s=statistics.median(totals),
+               solve_runs_s=solves, nfev=r.nfev, njev=r.njev, nlu=r.nlu,
+               peak_stress=float(r.stress.max()))
+    row.update({f"{k}@{g:g}": v for (k, g), v in values.items()})
+    row.update(errors(r.strain, r.stress, values, truth))
+    return row
+
+
+def truth_and_check(scn, log) -> tuple:
+    """The truth and its own error: Richardson in n (order 2) from the TRUTH_CHECK runs at the
+    truth's rtol, and the change from the looser-rtol run."""
+    n_t, rt_t = TRUTH
+    truth = solve_fv(scn, n_t, rt_t, profile=True)
+    log(f"  truth FV n={n_t} rtol={rt_t:g}: {truth.wall_time:.1f} s, {truth.message}")
+    check, same_rtol = {}, {}
+    for n, rt in TRUTH_CHECK:
+        r = solve_fv(scn, n, rt, profile=True)
+        values = {(name, g): r.at(g, name) for name, g in _wanted()}
+        check[f"n={n} rtol={rt:g}"] = dict(wall_s=r.wall_time,
+                                           **errors(r.strain, r.stress, values, truth))
+        if rt == rt_t:
+            same_rtol[n] = r
+    report = {"n_cells": n_t, "rtol": rt_t, "atol": rt_t * 1e-2, "solve_s": truth.wall_time,
+              "peak_stress": float(truth.stress.max()), "against_truth": check}
+    if len(same_rtol) >= 2:
+        # three resolutions n, ~2n, ~4n at the truth's rtol (401, 801, 1601: ratio 2 to 0.1 %)
+        runs = [same_rtol[n] for n in sorted(same_rtol)[-2:]] + [truth]
+        orders, est = {}, {}
+        for name, g in [("a_center", 0.3), ("chi_center", 0.3), ("band_width", 0.3)]:
+            v = [r.at(g, name) for r in runs]
+            orders[f"{name}@{g:g}"] = float(reference.observed_order(*v))
+            _, corr = reference.richardson(v[1], v[2], order=2.0)
+            est[f"{name}@{g:g}"] = float(abs(corr / v[2]))
+        report["observed_order_in_n"] = orders
+        report["richardson_rel_error_estimate"] = est
+    return truth, report
+
+
+def richardson_fem(name, truth, log) -> dict:
+    """Fixed-step BDF2 at dt, dt/2, dt/4: observed order in time and the extrapolated values
+    (order 2) against the FV truth."""
+    h_min, h_max = RICHARDSON["mesh"]
+    runs = []
+    for d in RICHARDSON["dt_strain"]:
+        scn = base_scenario(name, h_min=h_min, h_max=h_max, fixed_dt=True,
+                            dt_initial_strain=d, rtol=1e-6)
+        try:
+            runs.append(run_fem(scn, truth, repeats=1))
+        except runner.SolverError as exc:
+            log(f"  Richardson run dt={d:g} failed: {exc}")
+            return {"failed": str(exc)}
+    out = {"mesh": [h_min, h_max], "dt_strain": list(RICHARDSON["dt_strain"]),
+           "runs": [{k: r[k] for k in ("solve_s", "steps", "err_s", "err_a@0.3")} for r in runs]}
+    for key in ("a_center@0.3", "a_center@0.5", "band_width@0.3", "peak_stress"):
+        v = [r[key] for r in runs]
+        order = float(reference.observed_order(*v))
+        extrap, corr = reference.richardson(v[1], v[2], order=2.0)
+        quantity, g = (key.split("@") + [None])[:2]
+        ref_v = float(truth.stress.max()) if g is None else truth.at(float(g), quantity)
+        out[key] = dict(values=v, observed_order=order, extrapolated=float(extrap),
+                        finest_rel_err_vs_truth=abs(v[2] / ref_v - 1),
+                        extrapolated_rel_err_vs_truth=abs(float(extrap) / ref_v - 1))
+    return out
+
+
+def default_memory(name="disorder-limited") -> dict:
+    """Peak resident memory of a whole `fem-gouge run` process of the default scenario."""
+    code = ("import resource, sys, tempfile; from fem_gouge import runner; "
+            "d = tempfile.mkdtemp(); runner.run(sys.argv[1], out=d + '/run', quiet=True); "
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code, name], capture_output=True, text=True,
+                         check=True)
+    return dict(scenario=name, with_outputs=True, wall_s=time.perf_counter() - t0,
+                ru_maxrss_MB=int(out.stdout.split()[-1]) / 1024)
+
+
+# --- the study -----------------------------------------------------------------------------------
+def cheapest(rows, solver, time_key):
+    ok = [r for r in rows if r.get("solver") == solver and "err_s" in r and meets(r)]
+    return min(ok, key=lambda r: r[time_key]) if ok else None
+
+
+def study(names, repeats, log) -> dict:
+    result = {"definitions": {
+        "err_s": "max over the solver's output strains of |s - s_truth| / max s_truth",
+        "err_a@g, err_chi@g": "|value(g) / value_truth(g) - 1| of a, chi at y = 0",
+        "err_bw@0.3": "|band_width(0.3) / band_width_truth(0.3) - 1|, full width at half "
+                      "maximum of gdot_pl",
+        "fem solve_s": "runner.simulate only (median)", "fem setup_s": "runner.build_problem: "
+        "gmsh mesh, forms from the JIT cache, matrices, SNES (median; first JIT compile excluded)",
+        "fv solve_s": "solve_ivp only (median)", "fv total_s": "whole solve_reference (median)",
+        "accuracy target": ACCURACY, "repeats": repeats}, "scenarios": {}}
+    for name in names:
+        log(f"{name}:")
+        scn0 = base_scenario(name)
+        truth, truth_report = truth_and_check(scn0, log)
+        rows = []
+        default = run_fem(scn0, truth, repeats)
+        default["default"] = True
+        rows.append(default)
+        log(f"  default: {_fmt(default)}")
+        for (h_min, h_max) in MESHES:
+            for rt in RTOLS:
+                rows.append(run_fem(base_scenario(name, h_min=h_min, h_max=h_max, rtol=rt),
+                                    truth, repeats))
+                log(f"  bdf2 {_fmt(rows[-1])}")
+        for (h_min, h_max), rt in EULER:
+            rows.append(run_fem(base_scenario(name, h_min=h_min, h_max=h_max, rtol=rt,
+                                              integrator="euler"), truth, repeats))
+            log(f"  euler {_fmt(rows[-1])}")
+        for n, rt in REF_LADDER:
+            rows.append(run_fv(scn0, n, rt, truth, repeats))
+            log(f"  fv n={n} rtol={rt:g}: {rows[-1].get('solve_s', 0):.2f} s "
+                f"err_s {rows[-1].get('err_s', float('nan')):.1e} "
+                f"err_a {rows[-1].get('err_a@0.3', float('nan')):.1e}")
+        rich = richardson_fem(name, truth, log)
+        fem_best = cheapest(rows, "fem_gouge", "solve_s")
+        fv_best = cheapest(rows, "fv_reference", "solve_s")
+        comparison = {"fem_cheapest": _brief(fem_best), "fv_cheapest": _brief(fv_best),
+                      "default_meets_accuracy": meets(default)}
+        fv_solve = fv_best["solve_s"] if fv_best else None
+        if fv_best:
+            comparison["default_solve_over_fv_solve"] = default["solve_s"] / fv_solve
+            comparison["default_total_over_fv_total"] = default["total_s"] / fv_best["total_s"]
+            comparison["target_met (<= 1/3)"] = bool(meets(default) and
+                                                     default["solve_s"] <= fv_solve / 3)
+        result["scenarios"][name] = {"truth": truth_report, "runs": rows,
+                                     "richardson_fem_time": rich, "equal_accuracy": comparison}
+        log(f"  equal accuracy: {comparison}")
+    result["default_memory"] = default_memory()
+    log(f"memory: {result['default_memory']}")
+    return result
+
+
+def _brief(r):
+    if r is None:
+        return None
+    keys = ("solver", "integrator", "rtol", "h_min", "h_max", "cells", "n_cells", "solve_s",
+            "total_s", "steps", "err_s", "err_a@0.3")
+    return {k: r[k] for k in keys if k in r}
+
+
+def _fmt(r) -> str:
+    return (f"h={r['h_min']:g}/{r['h_max']:g} ({r['cells']} cells) rtol={r['rtol']:g}: "
+            f"solve {r['solve_s']:.2f} s setup {r['setup_s']:.2f} s, {r['steps']} steps "
+            f"({r['rejected']} rej, {r['newton_its']} its), err_s {r['err_s']:.1e} "
+            f"err_a {r['err_a@0.3']:.1e}")
+
+
+def machine() -> dict:
+    cpu = "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return dict(nproc=os.cpu_count(), cpu=cpu, platform=platform.platform(),
+                ranks=1)
+
+
+def write_results(entry: dict, path: Path = RESULTS, key: str = KEY):
+    """Read-modify-write of one key only (other keys, e.g. scaling_2d, are kept)."""
+    data = json.loads(path.read_text()) if path.exists() else {}
+    data[key] = entry
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(data, fh, indent=1)
+    os.replace(tmp, path)
+
+
+def plot(result: dict, path: Path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    names = list(result["scenarios"])
+    fig, axes = plt.subplots(2, len(names), figsize=(6 * len(names), 9), squeeze=False)
+    for j, name in enumerate(names):
+        rows = [r for r in result["scenarios"][name]["runs"] if "err_s" in r]
+        for i, key in enumerate(("err_s", "err_a@0.3")):
+            ax = axes[i, j]
+            groups = {}
+            for r in rows:
+                if r["solver"] == "fv_reference":
+                    label = f"FV reference (SciPy BDF), n={r['n_cells']}"
+                elif r.get("default"):
+                    label = "fem_gouge default"
+                else:
+                    label = f"fem_gouge {r['integrator']}, {r['cells']} cells"
+                groups.setdefault(label, []).append(r)
+            for label, rs in groups.items():
+                rs = sorted(rs, key=lambda r: r["solve_s"])
+                x = [r["solve_s"] for r in rs]
+                y = [max(r[key], 1e-16) for r in rs]
+                style = dict(marker="s", ls="--") if label.startswith("FV") else \
+                    dict(marker="*", ms=14, ls="none", color="k") if "default" in label else \
+                    dict(marker="o" if "bdf2" in label else "^", ls="-")
+                ax.loglog(x, y, label=label, **style)
+            ax.axhline(ACCURACY.get(key, 1e-2), color="gray", lw=0.8, ls=":")
+            ax.set_xlabel("wall time of the solve (s), median")
+            ax.set_ylabel({"err_s": "max |s - s_ref| / max s_ref",
+                           "err_a@0.3": "|a_center / a_ref - 1| at strain 0.3"}[key])
+            ax.set_title(name)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="small ladder, 1 repeat (smoke run)")
+    ap.add_argument("--out", type=Path, default=RESULTS)
+    args = ap.parse_args(argv)
+    if args.quick:
+        globals().update(QUICK)
+        args.repeats = 1
+    log = lambda msg: print(msg, flush=True)
+    t0 = time.perf_counter()
+    result = study(args.scenarios, args.repeats, log)
+    result.update(machine=machine(), versions=output.versions(), quick=args.quick,
+                  date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                  study_wall_s=time.perf_counter() - t0, command=" ".join(sys.argv))
+    write_results(result, args.out)
+    plot(result, args.out.with_name("work_precision.png"))
+    log(f"wrote {args.out} and {args.out.with_name('work_precision.png')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
