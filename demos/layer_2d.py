@@ -1,5 +1,6 @@
 """2-D gouge layer (issue 5): the disorder-limited band of Sec. IX A on the layer
-[0, W] x [-L, L], its sech amplitude modulated along x by 1 + 0.5 cos(2 pi x / W), under a
+[0, W] x [-L, L], its sech amplitude modulated along x by 1 + 0.5 cos(2 pi (x - W/2) / W): the
+band nucleates on the mid-line x = W/2 (where the series are taken) and spreads along x, under a
 uniform stress driven by the domain mean of gdot_pl (the thin-layer assumption).
 
 Writes into results/demos/layer_2d/

@@ -10,7 +10,8 @@ Initial compactivity (eq:x_init extruded along x, its sech term modulated):
     chi(x, y, 0) = chibar + chip sech(k y / L) (1 + amplitude p(x - x_0))
 
     perturbation 'none'    p = 0
-                 'cosine'  p = cos(k_x x)                          (k_x: option wavenumber)
+                 'cosine'  p = cos(k_x (x - x_0 - W/2))   (k_x: option wavenumber; a crest on
+                           the mid-line x = W/2, where the series and profiles are taken)
                  'random'  p = sum_m sqrt(S_m) (alpha_m cos(q_m x) + beta_m sin(q_m x)) / norm,
                            q_m = pi m / W, m = 1..M, S_m = exp(-q_m^2 ell^2 / 4), alpha_m, beta_m
                            standard normal from numpy's default_rng(seed), norm^2 = sum S_m:
@@ -65,7 +66,7 @@ def random_field(x, W: float, correlation_length: float, seed: int) -> np.ndarra
 def perturbation(ini, x, W: float) -> np.ndarray:
     """p(x) of the scenario's [initial] table at x measured from the left edge."""
     if ini.perturbation == "cosine":
-        return np.cos(ini.wavenumber * np.asarray(x, dtype=float))
+        return np.cos(ini.wavenumber * (np.asarray(x, dtype=float) - 0.5 * W))
     if ini.perturbation == "random":
         return random_field(x, W, ini.correlation_length, ini.seed)
     return np.zeros(np.shape(x))

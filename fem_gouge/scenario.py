@@ -47,7 +47,7 @@ class InitialChi:
     amplitude: float = _p(0.0, "epsilon", "1", "eq:x_init", "relative amplitude of p(x)",
                           check="nonnegative")
     wavenumber: float = _p(6.283185307179586, "k_x", "rad/m", "-",
-                           "cosine perturbation: p(x) = cos(k_x x)")
+                           "cosine perturbation: p(x) = cos(k_x (x - W/2))")
     seed: int = _p(0, "-", "-", "-", "random perturbation: seed of its Fourier coefficients",
                    check="nonnegative")
     correlation_length: float = _p(0.1, "ell", "m", "-", "random perturbation: correlation "

@@ -33,7 +33,7 @@ def test_cosine_modulates_the_sech_term():
     xy = _compat.dof_coordinates(prob.forms.V)
     ini = scn.initial
     chi = _compat.values(prob.forms.u)[0::prob.bs]
-    expect = ini.chibar + ini.chip * (1 + 0.3 * np.cos(5.0 * xy[:, 0])) / np.cosh(
+    expect = ini.chibar + ini.chip * (1 + 0.3 * np.cos(5.0 * (xy[:, 0] - 0.25))) / np.cosh(
         ini.k * xy[:, 1] / scn.mesh.L)
     np.testing.assert_allclose(chi, expect, rtol=1e-14)
 
@@ -42,7 +42,8 @@ def test_bad_perturbations_are_clear_errors():
     mesh = layer_mesh(MPI.COMM_WORLD, W=0.5, h_min=0.05, h_max=0.1, nx=4)
     ini = scenario.load("layer-2d").initial
     with pytest.raises(ParameterError, match="amplitude"):
-        layer.modulation(ini.__class__(perturbation="cosine", amplitude=1.5), mesh,
+        layer.modulation(ini.__class__(perturbation="cosine", amplitude=1.5,
+                                       wavenumber=2 * np.pi / 0.5), mesh,
                          mesh.geometry.x[:, 0])
     with pytest.raises(ParameterError, match="2-D layer"):
         BandProblem(scenario.load("disorder-limited").with_options(

@@ -1,0 +1,310 @@
+"""Size and parallel scaling of one implicit step on the 2-D layer (issue 5).
+
+    .venv/bin/python benchmarks/scaling_2d.py                 # all cases, ~30 min on 2 cores
+    .venv/bin/python benchmarks/scaling_2d.py --quick         # 1e4 and 3e4 cells only
+    .venv/bin/python benchmarks/scaling_2d.py --plot-only     # redraw scaling_2d.png
+    .venv/bin/python benchmarks/scaling_2d.py --table         # the Markdown table of docs/layer.md
+
+The driver runs each case in its own `mpirun -n R` process (R = 1, 2) and writes, under the key
+"scaling_2d" of benchmarks/results.json (read-modify-write: other keys are kept), per case: the
+cells, unknowns, wall time per step (median over the steps of all repeats), Newton iterations per
+step, Krylov iterations per Newton iteration, peak resident memory (max and sum over ranks) and
+the setup time, the fraction of the step time spent assembling (residual and Jacobian
+callbacks; the rest is the linear solves, the line search checks and accept()) and the 1-minute
+load average at the end of the case (it includes the case's own R processes: a load well above
+R means other jobs shared the cores); plus machine info, versions and date.  Plot: benchmarks/scaling_2d.png.
+
+The state.  Steps from the initial state are elastic (one cheap Newton iteration each), which
+says nothing about the solver.  So a 1-D band (scenario layer-2d, same y grading) is first run
+to STRAIN_START, just past the stress peak, where the band localises and both the stiff chi
+source and the diffusion are active; its chi(y), a(y) and s are extruded onto the 2-D mesh, and
+each repeat takes N fixed backward Euler steps of the 1-D run's last step size from there.  The
+meshes are structured triangle layers [0, 0.5] x [-1, 1] of uniform cell size h (nx = W/h), so
+the cell count is 2 W 2L / h^2.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results.json"
+PLOT = HERE / "scaling_2d.png"
+KEY = "scaling_2d"
+SCENARIO = "layer-2d"
+W, L = 0.5, 1.0
+STRAIN_START = 0.18
+TARGET_CELLS = (1e4, 3e4, 1e5, 3e5, 1e6)
+LU_MAX_CELLS = 1e5          # direct LU beyond this takes minutes per step and GBs
+
+
+def mesh_size(cells: float) -> tuple[float, int]:
+    """(h, nx) of the structured uniform layer with about `cells` triangles."""
+    h = float(np.sqrt(2 * W * 2 * L / cells))
+    nx = max(1, int(round(W / h)))
+    h = 2 * L / round(2 * L / h)
+    return h, nx
+
+
+# --- one case, run under mpirun ---------------------------------------------------------------
+def band_state(path: Path, h: float):
+    """Run the 1-D band to STRAIN_START (every rank alone; identical results) and save
+    y, chi, a, s and the last step size."""
+    from mpi4py import MPI
+    from fem_gouge import scenario
+    from fem_gouge.band import BandProblem
+    from fem_gouge.runner import stepper_options
+    from fem_gouge.stepping import AdaptiveStepper
+    scn = scenario.load(SCENARIO).with_options(h_min=h, h_max=h, end_strain=STRAIN_START,
+                                               perturbation="none")
+    prob = BandProblem(dataclasses.replace(scn, kind="band"), comm=MPI.COMM_SELF)
+    st = AdaptiveStepper(prob, stepper_options(scn))
+    dts = []
+    st.run(STRAIN_START / scn.loading.gdot, on_step=lambda info: dts.append(info.dt))
+    p = prob.profile()
+    np.savez(path, y=p["y"], chi=p["chi"], a=p["a"], s=prob.stress, dt=dts[-1])
+
+
+def run_case(args):
+    """One (cells, ranks, solver) case: repeats x steps from the extruded band state."""
+    from mpi4py import MPI
+    from fem_gouge import _compat, scenario
+    from fem_gouge import mesh as mesh_mod
+    from fem_gouge.band import BandProblem
+    comm = MPI.COMM_WORLD
+    h, nx = mesh_size(args.cells)
+    state = np.load(args.state)
+    scn = scenario.load(SCENARIO).with_options(
+        h_min=h, h_max=h, W=W, nx=nx, linear_solver=args.solver, perturbation="none")
+    t0 = time.perf_counter()
+    mesh = mesh_mod.layer_mesh(comm, W, L, h, h, scn.mesh.fine_width, nx, "triangle")
+    prob = BandProblem(scn, comm=comm, mesh=mesh)
+    fm, bs = prob.forms, prob.bs
+    y = _compat.dof_coordinates(fm.V)[:, 1]
+    u0 = _compat.values(fm.u).copy()
+    u0[0::bs] = np.interp(y, state["y"], state["chi"])
+    u0[1::bs] = np.interp(y, state["y"], state["a"])
+    s0 = float(state["s"])
+    dt = float(state["dt"])
+    setup = time.perf_counter() - t0
+    callback_s = [0.0]       # time in the residual/Jacobian callbacks: assembly and copies
+    sol = prob.solver
+
+    def timed(f):
+        def wrapper(*a):
+            t = time.perf_counter()
+            f(*a)
+            callback_s[0] += time.perf_counter() - t
+        return wrapper
+    sol.snes.setFunction(timed(sol.residual), sol.r)
+    sol.snes.setJacobian(timed(sol.jacobian), sol.M, sol.M)
+    times, newton, krylov = [], [], []
+    for rep in range(args.repeats):
+        # the benchmark's own starting state (BandProblem has no public state setter)
+        prob._u_acc, prob._s_acc = u0.copy(), s0
+        t = 0.0
+        for _ in range(args.steps):
+            its0, lin0 = prob.solver.total_its, prob.solver.total_linear
+            comm.barrier()
+            t1 = time.perf_counter()
+            ok, its, why = prob.try_step(t, dt)
+            if not ok:
+                raise RuntimeError(f"step failed: {why}")
+            prob.accept(dt)
+            comm.barrier()
+            times.append(time.perf_counter() - t1)
+            t += dt
+            n_its = prob.solver.total_its - its0
+            newton.append(n_its)
+            krylov.append((prob.solver.total_linear - lin0) / max(n_its, 1))
+    rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    rss = comm.gather(rss_kb / 1024.0, root=0)
+    if comm.rank == 0:
+        out = dict(cells=_compat.num_cells_global(mesh), unknowns=prob.solver.N, h=h, nx=nx,
+                   ranks=comm.size, solver=args.solver, steps=args.steps, repeats=args.repeats,
+                   dt=dt, step_times_s=times, median_step_s=float(np.median(times)),
+                   newton_per_step=float(np.mean(newton)),
+                   krylov_per_newton=float(np.mean(krylov)),
+                   peak_rss_mb_max=float(max(rss)), peak_rss_mb_sum=float(sum(rss)),
+                   setup_s=setup, assembly_fraction=callback_s[0] / sum(times),
+                   load_average_1min=os.getloadavg()[0])
+        Path(args.out).write_text(json.dumps(out))
+
+
+# --- the driver ---------------------------------------------------------------------------------
+def machine_info() -> dict:
+    cpu = "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import dolfinx
+    import petsc4py
+    from fem_gouge import output
+    return dict(nproc=os.cpu_count(), cpu=cpu, platform=platform.platform(),
+                python=platform.python_version(), dolfinx=dolfinx.__version__,
+                petsc4py=petsc4py.__version__, versions=output.versions(),
+                date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
+
+
+def update_results(entry: dict):
+    """Read-modify-write benchmarks/results.json, replacing only the key "scaling_2d"."""
+    data = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    data[KEY] = entry
+    tmp = RESULTS.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    tmp.replace(RESULTS)
+
+
+def mpirun(n: int, *args, timeout=3600):
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    return subprocess.run(["mpirun", "-n", str(n), sys.executable, __file__, *map(str, args)],
+                          env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def drive(args):
+    work = Path(tempfile.gettempdir()) / "fem_gouge_scaling_2d"   # band states, case files
+    work.mkdir(exist_ok=True)
+    sizes = TARGET_CELLS[:2] if args.quick else TARGET_CELLS
+    entry = dict(machine=machine_info(), scenario=SCENARIO, strain_start=STRAIN_START,
+                 mesh=f"structured uniform triangles on [0, {W}] x [-{L}, {L}]", cases=[])
+    for cells in sizes:
+        h, _ = mesh_size(cells)
+        state = work / f"band_h{h:.6g}.npz"
+        if not state.exists():
+            band_state(state, h)
+        big = cells >= 5e5
+        steps, repeats = (3, 1) if big else (4, 3)
+        solvers = ["krylov"] + (["lu"] if cells <= LU_MAX_CELLS else [])
+        for solver in solvers:
+            for ranks in (1, 2):
+                out = work / f"case_{int(cells)}_{solver}_{ranks}.json"
+                t = time.perf_counter()
+                proc = mpirun(ranks, "--case", "--cells", cells, "--solver", solver,
+                              "--state", state, "--steps", steps, "--repeats", repeats,
+                              "--out", out)
+                if proc.returncode != 0:
+                    print(f"FAILED {cells:g} {solver} {ranks}:\n{proc.stderr[-2000:]}", flush=True)
+                    entry["cases"].append(dict(target_cells=cells, solver=solver, ranks=ranks,
+                                               error=proc.stderr[-500:]))
+                    continue
+                res = json.loads(out.read_text())
+                entry["cases"].append(res)
+                print(f"{res['cells']:>8d} cells {solver:6s} np={ranks}: "
+                      f"{res['median_step_s']:.3f} s/step, {res['newton_per_step']:.1f} Newton, "
+                      f"{res['krylov_per_newton']:.1f} lin/Newton, "
+                      f"{res['peak_rss_mb_max']:.0f} MB/rank ({time.perf_counter() - t:.0f} s)",
+                      flush=True)
+                update_results(entry)          # keep partial results
+    entry["summary"] = summarise(entry["cases"])
+    update_results(entry)
+    plot(entry)
+
+
+def summarise(cases: list) -> dict:
+    """Parallel speed-up (1 rank / 2 ranks) per size and solver, and the growth of the Krylov
+    iterations with size."""
+    ok = [c for c in cases if "error" not in c]
+    speedup = {}
+    for c in ok:
+        if c["ranks"] != 2:
+            continue
+        one = next((d for d in ok if d["ranks"] == 1 and d["solver"] == c["solver"]
+                    and d["cells"] == c["cells"]), None)
+        if one:
+            speedup[f"{c['solver']} {c['cells']}"] = one["median_step_s"] / c["median_step_s"]
+    kry = sorted((c["cells"], c["krylov_per_newton"]) for c in ok
+                 if c["solver"] == "krylov" and c["ranks"] == 1)
+    return dict(speedup_2_over_1=speedup, krylov_per_newton_vs_cells=kry)
+
+
+def table(entry: dict) -> str:
+    """The measured cases as a Markdown table (docs/layer.md)."""
+    ok = sorted((c for c in entry["cases"] if "error" not in c),
+                key=lambda c: (c["cells"], c["solver"], c["ranks"]))
+    lines = ["| cells | unknowns | solver | ranks | s/step (median) | speed-up 2/1 | Newton/step "
+             "| Krylov/Newton | assembly % | peak MB/rank | load avg |",
+             "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    speedup = entry.get("summary", summarise(entry["cases"]))["speedup_2_over_1"]
+    for c in ok:
+        sp = speedup.get(f"{c['solver']} {c['cells']}") if c["ranks"] == 2 else None
+        lines.append(f"| {c['cells']:,} | {c['unknowns']:,} | {c['solver']} | {c['ranks']} | "
+                     f"{c['median_step_s']:.3g} | {'' if sp is None else f'{sp:.2f}'} | "
+                     f"{c['newton_per_step']:.2g} | {c['krylov_per_newton']:.2g} | "
+                     f"{100 * c.get('assembly_fraction', float('nan')):.0f} | "
+                     f"{c['peak_rss_mb_max']:.0f} | {c.get('load_average_1min', float('nan')):.1f} |")
+    return "\n".join(lines)
+
+
+def plot(entry: dict):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    ok = [c for c in entry["cases"] if "error" not in c]
+    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(13, 4))
+    for solver, marker in (("krylov", "o"), ("lu", "s")):
+        for ranks, ls in ((1, "-"), (2, "--")):
+            cs = sorted((c for c in ok if c["solver"] == solver and c["ranks"] == ranks),
+                        key=lambda c: c["cells"])
+            if not cs:
+                continue
+            n = [c["cells"] for c in cs]
+            lab = f"{solver}, {ranks} rank{'s' if ranks > 1 else ''}"
+            ax1.loglog(n, [c["median_step_s"] for c in cs], marker=marker, ls=ls, label=lab)
+            if solver == "krylov":
+                ax2.semilogx(n, [c["krylov_per_newton"] for c in cs], marker=marker, ls=ls,
+                             label=lab)
+            ax3.loglog(n, [c["peak_rss_mb_max"] for c in cs], marker=marker, ls=ls, label=lab)
+    ax1.set(xlabel="cells", ylabel="wall time per step (s)", title="time per step (median)")
+    ax2.set(xlabel="cells", ylabel="Krylov iterations / Newton iteration", title="Krylov")
+    ax3.set(xlabel="cells", ylabel="peak RSS per rank (MB)", title="memory")
+    for ax in (ax1, ax2, ax3):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"2-D layer, one implicit step past the stress peak "
+                 f"({entry['machine']['nproc']} x {entry['machine']['cpu']})", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(PLOT, dpi=120)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--plot-only", action="store_true")
+    ap.add_argument("--table", action="store_true")
+    ap.add_argument("--case", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--cells", type=float)
+    ap.add_argument("--solver", default="krylov")
+    ap.add_argument("--state")
+    ap.add_argument("--steps", type=int, default=4)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out")
+    args = ap.parse_args()
+    if args.case:
+        run_case(args)
+    elif args.table:
+        print(table(json.loads(RESULTS.read_text())[KEY]))
+    elif args.plot_only:
+        plot(json.loads(RESULTS.read_text())[KEY])
+    else:
+        drive(args)
+
+
+if __name__ == "__main__":
+    main()
