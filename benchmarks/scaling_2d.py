@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/scaling_2d.py                 # all cases, ~30 min on 2 cores
     .venv/bin/python benchmarks/scaling_2d.py --quick         # 1e4 and 3e4 cells only
+    .venv/bin/python benchmarks/scaling_2d.py --only 1e6      # re-measure one size, keep the rest
     .venv/bin/python benchmarks/scaling_2d.py --plot-only     # redraw scaling_2d.png
     .venv/bin/python benchmarks/scaling_2d.py --table         # the Markdown table of docs/layer.md
 
@@ -139,7 +140,8 @@ def run_case(args):
                    krylov_per_newton=float(np.mean(krylov)),
                    peak_rss_mb_max=float(max(rss)), peak_rss_mb_sum=float(sum(rss)),
                    setup_s=setup, assembly_fraction=callback_s[0] / sum(times),
-                   load_average_1min=os.getloadavg()[0])
+                   load_average_1min=os.getloadavg()[0],
+                   date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
         Path(args.out).write_text(json.dumps(out))
 
 
@@ -182,8 +184,15 @@ def drive(args):
     work = Path(tempfile.gettempdir()) / "fem_gouge_scaling_2d"   # band states, case files
     work.mkdir(exist_ok=True)
     sizes = TARGET_CELLS[:2] if args.quick else TARGET_CELLS
+    kept = []
+    if args.only:
+        sizes = [float(c) for c in args.only.split(",")]
+        old = json.loads(RESULTS.read_text()).get(KEY, {}) if RESULTS.exists() else {}
+        kept = [c for c in old.get("cases", [])
+                if not any(abs(c.get("cells", c.get("target_cells", 0)) / n - 1) < 0.1
+                           for n in sizes)]
     entry = dict(machine=machine_info(), scenario=SCENARIO, strain_start=STRAIN_START,
-                 mesh=f"structured uniform triangles on [0, {W}] x [-{L}, {L}]", cases=[])
+                 mesh=f"structured uniform triangles on [0, {W}] x [-{L}, {L}]", cases=kept)
     for cells in sizes:
         h, _ = mesh_size(cells)
         state = work / f"band_h{h:.6g}.npz"
@@ -272,7 +281,8 @@ def plot(entry: dict):
                              label=lab)
             ax3.loglog(n, [c["peak_rss_mb_max"] for c in cs], marker=marker, ls=ls, label=lab)
     ax1.set(xlabel="cells", ylabel="wall time per step (s)", title="time per step (median)")
-    ax2.set(xlabel="cells", ylabel="Krylov iterations / Newton iteration", title="Krylov")
+    ax2.set(xlabel="cells", ylabel="Krylov iterations / Newton iteration", title="Krylov",
+            ylim=(0, None))
     ax3.set(xlabel="cells", ylabel="peak RSS per rank (MB)", title="memory")
     for ax in (ax1, ax2, ax3):
         ax.grid(True, which="both", alpha=0.3)
@@ -286,6 +296,7 @@ def plot(entry: dict):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", help="comma-separated cell counts to re-measure")
     ap.add_argument("--plot-only", action="store_true")
     ap.add_argument("--table", action="store_true")
     ap.add_argument("--case", action="store_true", help=argparse.SUPPRESS)
