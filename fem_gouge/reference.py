@@ -393,7 +393,7 @@ def solve_reference(scn, n_cells: int = 400, grading: float = 4.0, rtol: float =
     """Solve the 1-D band problem of scenario `scn` by the FV method of lines.
 
     strains: output strains of the series (default 501 points on [0, end_strain]);
-    profile_strains: strains of the stored profiles (default scn.output.profiles);
+    profile_strains: strains of the stored profiles (default scn.output.profiles up to end_strain);
     end_strain: default max(strains) if given, else scn.loading.end_strain;
     atol: absolute tolerance on the scaled unknowns (chi, a/a0, s/s0);
     jac: 'analytic' (exact sparse Jacobian) or 'fd' (SciPy's finite differences on the sparsity).
@@ -402,10 +402,10 @@ def solve_reference(scn, n_cells: int = 400, grading: float = 4.0, rtol: float =
         raise ParameterError(f"method = {method!r}: expected 'BDF' or 'Radau'")
     if jac not in ("analytic", "fd"):
         raise ParameterError(f"jac = {jac!r}: expected 'analytic' or 'fd'")
-    if profile_strains is None:
-        profile_strains = tuple(scn.output.profiles)
     if end_strain is None:
         end_strain = float(np.max(strains)) if strains is not None else scn.loading.end_strain
+    if profile_strains is None:   # the scenario's, up to this run's end (as fem_gouge.runner)
+        profile_strains = tuple(p for p in scn.output.profiles if p <= end_strain)
     base, allg = _time_grid(end_strain, strains, profile_strains)
     grid = make_grid(scn.mesh.L, n_cells, grading)
     sys_ = BandSystem(scn, grid, face_mean)
