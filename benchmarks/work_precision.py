@@ -62,7 +62,7 @@ ACCURACY = {"err_s": 1e-3, "err_a@0.3": 1e-2}   # the accuracy the default must 
 
 MESHES = [(3.2e-2, 0.32), (1.6e-2, 0.16), (8e-3, 8e-2), (2e-3, 2e-2)]
 RTOLS = (1e-4, 3e-5, 1e-5, 1e-6)
-EULER = [((1.6e-2, 0.16), 1e-4), ((1.6e-2, 0.16), 1e-5), ((1.6e-2, 0.16), 3e-6)]
+EULER = [((1.6e-2, 0.16), 1e-4), ((1.6e-2, 0.16), 3e-5), ((1.6e-2, 0.16), 1e-5)]
 REF_LADDER = [(n, rt) for n in (25, 50, 100, 200, 400) for rt in (1e-4, 1e-5, 1e-6, 1e-8)]
 TRUTH = (1601, 1e-10)
 TRUTH_CHECK = [(401, 1e-10), (801, 1e-10), (1601, 1e-9)]
@@ -103,15 +103,16 @@ def _wanted():
 def run_fem(scn, truth, repeats: int) -> dict:
     """fem_gouge on scn: medians of setup and solve time over `repeats`, counts, errors."""
     runner.build_problem(scn)                       # warm-up: JIT cache, gmsh
-    setups, solves = [], []
+    setups, solves, cpus = [], [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
         problem = runner.build_problem(scn)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         series, stepper = runner.simulate(scn, problem=problem)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         setups.append(t1 - t0)
         solves.append(t2 - t1)
+        cpus.append(c2 - c1)
     st = stepper.state
     strain = series["strain"]
     values = {}
@@ -124,7 +125,7 @@ def run_fem(scn, truth, repeats: int) -> dict:
                h_min=scn.mesh.h_min, h_max=scn.mesh.h_max, cells=problem.stats()["cells"],
                fixed_dt=scn.solver.fixed_dt, dt_strain=scn.solver.dt_initial_strain,
                setup_s=statistics.median(setups), solve_s=statistics.median(solves),
-               solve_runs_s=solves, steps=st.steps, rejected=st.rejected,
+               solve_runs_s=solves, solve_cpu_s=statistics.median(cpus), steps=st.steps, rejected=st.rejected,
                newton_its=st.newton_its, newton_failures=st.newton_failures,
                ms_per_step=1e3 * statistics.median(solves) / max(st.steps, 1),
                peak_stress=float(series["stress"].max()))
@@ -142,18 +143,19 @@ def solve_fv(scn, n, rtol, profile=False):
 
 
 def run_fv(scn, n, rtol, truth, repeats: int) -> dict:
-    solves, totals = [], []
+    solves, totals, cpus = [], [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = solve_fv(scn, n, rtol)
         totals.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
         solves.append(r.wall_time)
     if not r.success:
         return dict(solver="fv_reference", n_cells=n, rtol=rtol, failed=r.message)
     values = {(name, g): r.at(g, name) for name, g in _wanted()}
     row = dict(solver="fv_reference", n_cells=n, rtol=rtol, atol=rtol * 1e-2,
                solve_s=statistics.median(solves), total_s=statistics.median(totals),
-               solve_runs_s=solves, nfev=r.nfev, njev=r.njev, nlu=r.nlu,
+               solve_runs_s=solves, total_cpu_s=statistics.median(cpus), nfev=r.nfev, njev=r.njev, nlu=r.nlu,
                peak_stress=float(r.stress.max()))
     row.update({f"{k}@{g:g}": v for (k, g), v in values.items()})
     row.update(errors(r.strain, r.stress, values, truth))
@@ -218,15 +220,20 @@ def richardson_fem(name, truth, log) -> dict:
 
 
 def default_memory(name="disorder-limited") -> dict:
-    """Peak resident memory of a whole `fem-gouge run` process of the default scenario."""
+    """Peak resident memory of a whole `runner.run` process of the default scenario, with its
+    output files.  VmHWM (/proc/self/status) is the process's own high-water mark; ru_maxrss is
+    also reported, but Linux carries the parent's peak across fork + exec into it, so from this
+    (large) benchmark process it shows the benchmark's size, not the run's."""
     code = ("import resource, sys, tempfile; from fem_gouge import runner; "
             "d = tempfile.mkdtemp(); runner.run(sys.argv[1], out=d + '/run', quiet=True); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+            "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, hwm.split()[1])")
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", code, name], capture_output=True, text=True,
                          check=True)
+    maxrss, hwm = (int(v) / 1024 for v in out.stdout.split()[-2:])
     return dict(scenario=name, with_outputs=True, wall_s=time.perf_counter() - t0,
-                ru_maxrss_MB=int(out.stdout.split()[-1]) / 1024)
+                VmHWM_MB=hwm, ru_maxrss_MB=maxrss)
 
 
 # --- the study -----------------------------------------------------------------------------------
@@ -275,6 +282,7 @@ def study(names, repeats, log) -> dict:
                       "default_meets_accuracy": meets(default)}
         fv_solve = fv_best["solve_s"] if fv_best else None
         if fv_best:
+            comparison["head_to_head"] = head_to_head(scn0, fv_best, truth, log)
             comparison["default_solve_over_fv_solve"] = default["solve_s"] / fv_solve
             comparison["default_total_over_fv_total"] = default["total_s"] / fv_best["total_s"]
             comparison["target_met (<= 1/3)"] = bool(meets(default) and
@@ -285,6 +293,27 @@ def study(names, repeats, log) -> dict:
     result["default_memory"] = default_memory()
     log(f"memory: {result['default_memory']}")
     return result
+
+
+def head_to_head(scn, fv_best, truth, log, rounds: int = 5) -> dict:
+    """The default FEM run and the cheapest FV setting that meets the accuracy, timed in
+    alternation (rounds x each), so that a varying load on a shared machine hits both alike.
+    Wall and CPU (process) time of the whole call: FEM build + simulate, FV solve_reference."""
+    fem, fv = {"wall": [], "cpu": []}, {"wall": [], "cpu": []}
+    for _ in range(rounds):
+        for acc, call in ((fem, lambda: runner.simulate(scn, problem=runner.build_problem(scn))),
+                          (fv, lambda: solve_fv(scn, fv_best["n_cells"], fv_best["rtol"]))):
+            t0, c0 = time.perf_counter(), time.process_time()
+            call()
+            acc["wall"].append(time.perf_counter() - t0)
+            acc["cpu"].append(time.process_time() - c0)
+    out = {"rounds": rounds, "fv_setting": [fv_best["n_cells"], fv_best["rtol"]]}
+    for k in ("wall", "cpu"):
+        out[f"fem_{k}_s"] = statistics.median(fem[k])
+        out[f"fv_{k}_s"] = statistics.median(fv[k])
+        out[f"fem_over_fv_{k}"] = out[f"fem_{k}_s"] / out[f"fv_{k}_s"]
+    log(f"  head to head: {out}")
+    return out
 
 
 def _brief(r):
@@ -364,13 +393,55 @@ def plot(result: dict, path: Path):
     plt.close(fig)
 
 
+def markdown_tables(result: dict) -> str:
+    """The tables of benchmarks/README.md from a results.json["work_precision"] entry."""
+    lines = []
+    e = lambda v: f"{v:.1e}"
+    for name, sc in result["scenarios"].items():
+        lines += [f"#### {name}", "",
+                  "| solver | mesh / cells | rtol | solve s | setup s | steps | rejected | Newton "
+                  "| err_s | err_a@0.2 | err_a@0.3 | err_a@0.5 | err_chi@0.3 | err_bw@0.3 |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in sc["runs"]:
+            if "err_s" not in r:
+                lines.append(f"| {r['solver']} n={r.get('n_cells')} | | {r.get('rtol')} | failed "
+                             f"| | | | | | | | | | |")
+                continue
+            errs = " | ".join(e(r[k]) for k in ("err_s", "err_a@0.2", "err_a@0.3", "err_a@0.5",
+                                                 "err_chi@0.3", "err_bw@0.3"))
+            if r["solver"] == "fem_gouge":
+                tag = "**default** " if r.get("default") else ""
+                lines.append(f"| {tag}FEM {r['integrator']} | {r['h_min']:g}/{r['h_max']:g} "
+                             f"({r['cells']}) | {r['rtol']:g} | {r['solve_s']:.2f} | "
+                             f"{r['setup_s']:.2f} | {r['steps']} | {r['rejected']} | "
+                             f"{r['newton_its']} | {errs} |")
+            else:
+                lines.append(f"| FV SciPy BDF | n={r['n_cells']} | {r['rtol']:g} | "
+                             f"{r['solve_s']:.2f} | {r['total_s'] - r['solve_s']:.2f} | "
+                             f"nfev {r['nfev']} | | nlu {r['nlu']} | {errs} |")
+        eq = sc["equal_accuracy"]
+        lines += ["", f"Equal accuracy (err_s <= {ACCURACY['err_s']:g}, err_a@0.3 <= "
+                      f"{ACCURACY['err_a@0.3']:g}): cheapest FEM {eq['fem_cheapest']}; cheapest FV "
+                      f"{eq['fv_cheapest']}; default / cheapest FV, solve time: "
+                      f"{eq.get('default_solve_over_fv_solve', float('nan')):.2f}, total: "
+                      f"{eq.get('default_total_over_fv_total', float('nan')):.2f}; target "
+                      f"(<= 1/3) met: {eq.get('target_met (<= 1/3)')}; head to head (alternating "
+                      f"runs): {eq.get('head_to_head')}.", ""]
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="small ladder, 1 repeat (smoke run)")
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--tables", action="store_true",
+                    help="print the markdown tables of the stored results and exit")
     args = ap.parse_args(argv)
+    if args.tables:
+        print(markdown_tables(json.loads(args.out.read_text())[KEY]))
+        return 0
     if args.quick:
         globals().update(QUICK)
         args.repeats = 1
