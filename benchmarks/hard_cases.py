@@ -23,29 +23,15 @@ from pathlib import Path
 import numpy as np
 
 from fem_gouge import output, scenario
-from fem_gouge.robustness import checked_run
+from fem_gouge.robustness import checked_run, hard_cases
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from work_precision import RESULTS, machine, write_results  # noqa: E402
 
 SCENARIOS = ("disorder-limited", "diffusion-limited")
 END_STRAIN = 0.5
-CASES = {
-    "default": {},
-    "gdot=1e-3": dict(gdot=1e-3),
-    "gdot=1e3": dict(gdot=1e3),
-    "chibar=0.04": dict(chibar=0.04, chip=0.04 / 8),
-    "chibar=0.09": dict(chibar=0.09, chip=0.09 / 8),
-    "k=100": dict(k=100.0),
-    "kappa0=1": dict(kappa0=1.0),
-    "kappa0=0": dict(kappa0=0.0),
-    "D0=0": dict(D0=0.0),
-    "D0=1e5": dict(D0=1e5),
-    "4 cells": dict(h_min=0.5, h_max=0.5),
-    "huge first step": dict(dt_initial_strain=0.5, dt_max_strain=0.5),
-    "huge first step, euler": dict(dt_initial_strain=0.5, dt_max_strain=0.5, integrator="euler"),
-    "gdot=1e3, kappa0=1, chibar=0.09": dict(gdot=1e3, kappa0=1.0, chibar=0.09, chip=0.09 / 8),
-}
+CASES = {"default": {}, **hard_cases(END_STRAIN, coarsest=0.5), "kappa0=0": dict(kappa0=0.0),
+         "gdot=1e3, kappa0=1, chibar=0.09": dict(gdot=1e3, kappa0=1.0, chibar=0.09, chip=0.09 / 8)}
 MESH_CASES = {"D0=1": dict(D0=1.0), "D0=1e3": dict(D0=1e3), "D0=1e5": dict(D0=1e5),
               "D0=1e5, kappa0=0": dict(D0=1e5, kappa0=0.0)}
 MESHES = [(3.2e-2, 0.32), (1.6e-2, 0.16), (8e-3, 8e-2), (2e-3, 2e-2)]

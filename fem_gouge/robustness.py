@@ -104,3 +104,24 @@ def checked_run(scn, every: int = 1) -> Outcome:
                                                     "band_width", "a_edge")}
     out.violations = state["violations"] + check_series(series)
     return out
+
+
+def hard_cases(end_strain: float, coarsest: float = 0.5) -> dict:
+    """The stability suite of issue 4 as {name: options}: extreme rates, compactivities,
+    sharpness, breakage and diffusion, a mesh of cells of size `coarsest`, and a first step as
+    long as the whole run (backward Euler and BDF2)."""
+    huge = dict(dt_initial_strain=end_strain, dt_max_strain=end_strain)
+    return {
+        "gdot=1e-3": dict(gdot=1e-3),
+        "gdot=1e3": dict(gdot=1e3),
+        "chibar=0.04": dict(chibar=0.04, chip=0.04 / 8),
+        "chibar=0.09": dict(chibar=0.09, chip=0.09 / 8),
+        "k=100": dict(k=100.0),
+        "kappa0=1": dict(kappa0=1.0),
+        "D0=0": dict(D0=0.0),
+        "D0=1e5": dict(D0=1e5),
+        f"cells of {coarsest:g} m": dict(h_min=coarsest, h_max=coarsest),
+        "huge first step": huge,
+        "huge first step, euler": dict(huge, integrator="euler"),
+    }
+

@@ -11,25 +11,12 @@ import numpy as np
 import pytest
 
 from fem_gouge import output, runner, scenario
-from fem_gouge.robustness import check_series, check_step, checked_run
+from fem_gouge.robustness import check_series, check_step, checked_run, hard_cases
 
 COARSE = dict(end_strain=0.25, profiles=(), output_strains=(), plots=False, h_min=0.05,
               h_max=0.2, rtol=1e-4)
 
-CASES = {
-    "gdot=1e-3": dict(gdot=1e-3),
-    "gdot=1e3": dict(gdot=1e3),
-    "chibar=0.04": dict(chibar=0.04, chip=0.04 / 8),
-    "chibar=0.09": dict(chibar=0.09, chip=0.09 / 8),
-    "k=100": dict(k=100.0),
-    "kappa0=1": dict(kappa0=1.0),
-    "D0=0": dict(D0=0.0),
-    "D0=1e5": dict(D0=1e5),
-    "2 cells": dict(h_min=1.0, h_max=1.0),
-    "huge first step": dict(dt_initial_strain=0.25, dt_max_strain=0.25),
-    "huge first step, euler": dict(dt_initial_strain=0.25, dt_max_strain=0.25,
-                                   integrator="euler"),
-}
+CASES = hard_cases(COARSE["end_strain"], coarsest=1.0)   # 1 m cells: 2 cells in all
 
 
 def scn_of(**options):
