@@ -136,6 +136,7 @@ def run_case(args):
         out = dict(cells=_compat.num_cells_global(mesh), unknowns=prob.solver.N, h=h, nx=nx,
                    ranks=comm.size, solver=args.solver, steps=args.steps, repeats=args.repeats,
                    dt=dt, step_times_s=times, median_step_s=float(np.median(times)),
+                   min_step_s=float(np.min(times)),
                    newton_per_step=float(np.mean(newton)),
                    krylov_per_newton=float(np.mean(krylov)),
                    peak_rss_mb_max=float(max(rss)), peak_rss_mb_sum=float(sum(rss)),
@@ -199,7 +200,7 @@ def drive(args):
         if not state.exists():
             band_state(state, h)
         big = cells >= 5e5
-        steps, repeats = (3, 1) if big else (4, 3)
+        steps, repeats = (args.big_steps, 1) if big else (4, 3)
         solvers = ["krylov"] + (["lu"] if cells <= LU_MAX_CELLS else [])
         for solver in solvers:
             for ranks in (1, 2):
@@ -227,10 +228,11 @@ def drive(args):
 
 
 def summarise(cases: list) -> dict:
-    """Parallel speed-up (1 rank / 2 ranks) per size and solver, and the growth of the Krylov
-    iterations with size."""
+    """Parallel speed-up (1 rank / 2 ranks) per size and solver, from the median and from the
+    fastest step (the least disturbed by other jobs on a shared machine), and the growth of the
+    Krylov iterations with size."""
     ok = [c for c in cases if "error" not in c]
-    speedup = {}
+    speedup, speedup_min = {}, {}
     for c in ok:
         if c["ranks"] != 2:
             continue
@@ -238,23 +240,31 @@ def summarise(cases: list) -> dict:
                     and d["cells"] == c["cells"]), None)
         if one:
             speedup[f"{c['solver']} {c['cells']}"] = one["median_step_s"] / c["median_step_s"]
+            speedup_min[f"{c['solver']} {c['cells']}"] = min(one["step_times_s"]) \
+                / min(c["step_times_s"])
     kry = sorted((c["cells"], c["krylov_per_newton"]) for c in ok
                  if c["solver"] == "krylov" and c["ranks"] == 1)
-    return dict(speedup_2_over_1=speedup, krylov_per_newton_vs_cells=kry)
+    return dict(speedup_2_over_1=speedup, speedup_2_over_1_min_step=speedup_min,
+                krylov_per_newton_vs_cells=kry)
 
 
 def table(entry: dict) -> str:
     """The measured cases as a Markdown table (docs/layer.md)."""
     ok = sorted((c for c in entry["cases"] if "error" not in c),
                 key=lambda c: (c["cells"], c["solver"], c["ranks"]))
-    lines = ["| cells | unknowns | solver | ranks | s/step (median) | speed-up 2/1 | Newton/step "
-             "| Krylov/Newton | assembly % | peak MB/rank | load avg |",
-             "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    speedup = entry.get("summary", summarise(entry["cases"]))["speedup_2_over_1"]
+    lines = ["| cells | unknowns | solver | ranks | s/step (median) | s/step (min) | speed-up 2/1 "
+             "(median; min) | Newton/step | Krylov/Newton | assembly % | peak MB/rank | load avg |",
+             "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    summary = summarise(entry["cases"])
+    speedup, speedup_min = summary["speedup_2_over_1"], summary["speedup_2_over_1_min_step"]
     for c in ok:
-        sp = speedup.get(f"{c['solver']} {c['cells']}") if c["ranks"] == 2 else None
+        key = f"{c['solver']} {c['cells']}"
+        sp = f"{speedup[key]:.2f}" if c["ranks"] == 2 and key in speedup else ""
+        if c["ranks"] == 2 and key in speedup_min:
+            sp += f"; {speedup_min[key]:.2f}"
+        fastest = min(c["step_times_s"])
         lines.append(f"| {c['cells']:,} | {c['unknowns']:,} | {c['solver']} | {c['ranks']} | "
-                     f"{c['median_step_s']:.3g} | {'' if sp is None else f'{sp:.2f}'} | "
+                     f"{c['median_step_s']:.3g} | {fastest:.3g} | {sp} | "
                      f"{c['newton_per_step']:.2g} | {c['krylov_per_newton']:.2g} | "
                      f"{100 * c.get('assembly_fraction', float('nan')):.0f} | "
                      f"{c['peak_rss_mb_max']:.0f} | {c.get('load_average_1min', float('nan')):.1f} |")
@@ -297,6 +307,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", help="comma-separated cell counts to re-measure")
+    ap.add_argument("--big-steps", type=int, default=3, help="steps of the 1e6-cell cases")
     ap.add_argument("--plot-only", action="store_true")
     ap.add_argument("--table", action="store_true")
     ap.add_argument("--case", action="store_true", help=argparse.SUPPRESS)

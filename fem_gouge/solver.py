@@ -21,14 +21,16 @@ dolfinx matrix into the bordered matrix, whose sparsity is fixed once.
 
 Linear solvers (NewtonOptions.linear_solver, the scenario option of the same name).
 * 'lu' (default): KSPPREONLY + sparse LU of the bordered matrix.  Exact, robust at the stress
-  peak, the right choice for 1-D bands and 2-D layers up to ~1e5 cells; its fill and time grow
-  faster than linearly with the mesh (nested dissection: ~N^1.5 work in 2-D).
+  peak, the right choice for 1-D bands and small 2-D layers; its fill and time grow faster than
+  linearly with the mesh (nested dissection: ~N^1.5 work in 2-D).
 * 'krylov': FGMRES on the bordered matrix preconditioned by PCFIELDSPLIT (Schur, full
   factorisation) over (fields, s): the field block J_ff by one hypre BoomerAMG V-cycle, the 1x1
   Schur complement S = J_ss - J_sf J_ff^-1 J_fs (J_ff^-1 that V-cycle) by one GMRES step, which
-  is exact for a 1x1 operator.  Memory and work per iteration linear in N; the choice for large
-  2-D layers (>~1e5 cells) and for runs on several ranks.  The linear tolerance KRYLOV_RTOL
-  keeps the Newton iterations those of the exact solve.
+  is exact for a 1x1 operator.  Memory and work per iteration linear in N, 2-3 iterations per
+  Newton step from 1e4 to 1e6 cells, a step 2-3x cheaper than LU from 1e4 cells on, 1.9x faster
+  on 2 ranks than on 1 at 1e6 cells (benchmarks/scaling_2d.py, docs/layer.md): the choice for
+  2-D layers and parallel runs.  The linear tolerance KRYLOV_RTOL keeps the Newton iterations
+  those of the exact solve.
 
 Scaling.  Newton runs on dimensionless unknowns x = u / scale (chi/chi_hat0, a/a0, s/s0) and
 dimensionless residuals dt R_i / (w_i scale_i) (w_i = lumped mass of node i; for s: dt R_s/s0),
