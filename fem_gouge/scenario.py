@@ -217,7 +217,8 @@ def from_dict(data: dict, source: str = "<dict>") -> Scenario:
         known = {f.name: f for f in fields(cls)}
         for key, value in values.items():
             if key not in known:
-                raise ParameterError(f"{source}: [{table}] unknown key {key!r}")
+                raise ParameterError(f"{source}: [{table}] unknown key {key!r}; expected one of "
+                                     f"{', '.join(known)}")
             if isinstance(value, list):
                 values[key] = tuple(value)
             if str(known[key].type) == "float" and isinstance(value, int) and not isinstance(value, bool):

@@ -100,3 +100,42 @@ def test_solver_failure_names_where_and_why_and_leaves_no_output(cli, tmp_path):
     assert r.returncode == 3
     assert "time integration failed at strain" in r.stderr and "Newton did not converge" in r.stderr
     assert not (tmp_path / "out").exists() and not (tmp_path / ".out.partial").exists()
+
+
+@pytest.mark.parametrize("edit, message", [
+    (("[params]", "[params]\nkappa00 = 0.2"), "[params] unknown key 'kappa00'; expected one of p, s0"),
+    (("chibar = 0.065", "chibar = \"high\""), "[initial] chibar = 'high': expected a number"),
+    (("gdot = 10.0", "gdot = -10.0"), "[loading] gdot = -10.0: must be > 0"),
+    (("[loading]", "[lodaing]"), "unknown table or key 'lodaing'"),
+    (("kind = \"homogeneous\"", "kind = \"bulk\""), "kind = 'bulk': expected one of"),
+])
+def test_scenario_file_errors_name_the_file_and_key(cli, tmp_path, edit, message):
+    from fem_gouge.scenario import builtin_dir
+    text = (builtin_dir() / "homogeneous-fast.toml").read_text()
+    if "[params]" not in text:
+        text += "\n[params]\n"
+    case = tmp_path / "my_case.toml"
+    case.write_text(text.replace(*edit, 1))
+    r = cli("run", case, "--out", "out")
+    assert r.returncode == 2
+    assert str(case) in r.stderr and message in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_copied_scenario_file_runs(cli, tmp_path):
+    from fem_gouge.scenario import builtin_dir
+    case = tmp_path / "my_case.toml"
+    case.write_text((builtin_dir() / "homogeneous-fast.toml").read_text()
+                    .replace("end_strain = 1.0", "end_strain = 0.3"))
+    r = cli("run", case, "--out", "out", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert '"end_strain": 0.3' in (tmp_path / "out" / "summary.json").read_text()
+
+
+def test_progress_is_plain_lines_off_a_terminal_and_silent_with_quiet(cli):
+    r = cli("run", "homogeneous-fast", "--out", "a")
+    lines = [l for l in r.stdout.splitlines() if l.startswith("homogeneous-fast: strain")]
+    assert r.returncode == 0 and len(lines) >= 10
+    assert "MPa" in lines[-1] and "newton=" in lines[-1]
+    r = cli("run", "homogeneous-fast", "--out", "b", "--quiet")
+    assert r.returncode == 0 and r.stdout == ""
