@@ -105,8 +105,10 @@ def test_same_forms_and_solver_run_on_a_2d_layer():
     AdaptiveStepper(prob, stepper_options(scn)).run(scn.loading.end_strain / scn.loading.gdot)
     row = prob.series_row()
     assert row["stress"] > scn.params.s0 and row["a_center"] < 0.5 * scn.params.a0
-    p = prob.profile()
-    ys = np.round(p["y"], 12)
+    # x-invariance on the nodes themselves (profile() samples only the mid-line x = W/2)
+    ys = np.round(_compat.dof_coordinates(prob.Q)[:, 1], 12)
+    chi_nodes = _compat.values(prob.fields["chi"])
     for yv in np.unique(ys):
-        chi = p["chi"][ys == yv]
+        chi = chi_nodes[ys == yv]
+        assert chi.size >= 2
         assert np.ptp(chi) <= 1e-5 * chi.max()    # x-invariant up to quadrature of the diffusion
