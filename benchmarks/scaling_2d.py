@@ -30,7 +30,6 @@ import dataclasses
 import datetime
 import json
 import os
-import platform
 import resource
 import subprocess
 import sys
@@ -41,6 +40,9 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from work_precision import machine, write_results  # noqa: E402
+
 RESULTS = HERE / "results.json"
 PLOT = HERE / "scaling_2d.png"
 KEY = "scaling_2d"
@@ -147,33 +149,6 @@ def run_case(args):
 
 
 # --- the driver ---------------------------------------------------------------------------------
-def machine_info() -> dict:
-    cpu = "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import dolfinx
-    import petsc4py
-    from fem_gouge import output
-    return dict(nproc=os.cpu_count(), cpu=cpu, platform=platform.platform(),
-                python=platform.python_version(), dolfinx=dolfinx.__version__,
-                petsc4py=petsc4py.__version__, versions=output.versions(),
-                date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
-
-
-def update_results(entry: dict):
-    """Read-modify-write benchmarks/results.json, replacing only the key "scaling_2d"."""
-    data = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    data[KEY] = entry
-    tmp = RESULTS.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    tmp.replace(RESULTS)
-
-
 def mpirun(n: int, *args, timeout=3600):
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                OMPI_MCA_rmaps_base_oversubscribe="1")
@@ -192,7 +167,10 @@ def drive(args):
         kept = [c for c in old.get("cases", [])
                 if not any(abs(c.get("cells", c.get("target_cells", 0)) / n - 1) < 0.1
                            for n in sizes)]
-    entry = dict(machine=machine_info(), scenario=SCENARIO, strain_start=STRAIN_START,
+    import dolfinx, petsc4py  # noqa: F401,E401  (loaded, so that versions() reports them)
+    from fem_gouge import output
+    entry = dict(machine=machine(), versions=output.versions(),
+                 date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), scenario=SCENARIO, strain_start=STRAIN_START,
                  mesh=f"structured uniform triangles on [0, {W}] x [-{L}, {L}]", cases=kept)
     for cells in sizes:
         h, _ = mesh_size(cells)
@@ -221,9 +199,9 @@ def drive(args):
                       f"{res['krylov_per_newton']:.1f} lin/Newton, "
                       f"{res['peak_rss_mb_max']:.0f} MB/rank ({time.perf_counter() - t:.0f} s)",
                       flush=True)
-                update_results(entry)          # keep partial results
+                write_results(entry, key=KEY)  # keep partial results
     entry["summary"] = summarise(entry["cases"])
-    update_results(entry)
+    write_results(entry, key=KEY)
     plot(entry)
 
 
