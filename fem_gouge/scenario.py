@@ -78,7 +78,8 @@ class SolverOptions:
     dt_initial_strain: float = _p(1e-4, "-", "1", "-", "first step, as strain gdot dt")
     dt_max_strain: float = _p(5e-3, "-", "1", "-", "largest step, as strain gdot dt")
     dt_min: float = _p(1e-12, "-", "s", "-", "step floor: below it the run stops with an error")
-    fixed_dt: bool = _p(False, "-", "-", "-", "constant dt = dt_initial_strain/gdot, no error control",
+    fixed_dt: bool = _p(False, "-", "-", "-", "constant dt = min(dt_initial_strain, dt_max_strain)"
+                        "/gdot, no error control",
                         check="any")
     newton_rtol: float = _p(1e-10, "-", "1", "-", "Newton relative residual tolerance")
     newton_max_it: int = _p(30, "-", "-", "-", "Newton iteration limit per step")

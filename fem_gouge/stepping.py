@@ -63,7 +63,7 @@ class StepperOptions:
     shrink_min: float = 0.1       # smallest factor after an error rejection
     shrink_newton: float = 0.25   # factor after a failed Newton solve
     safety: float = 0.8
-    fixed: bool = False           # constant dt = dt_initial, no error control (convergence studies)
+    fixed: bool = False           # constant dt = min(dt_initial, dt_max), no error control
 
 
 @dataclass
