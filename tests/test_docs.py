@@ -9,7 +9,7 @@ import pytest
 
 from conftest import ROOT
 
-DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 SELF_REFERENTIAL = {"make test"}      # the test suite itself: CI runs it through .ci/run
 
 
