@@ -9,13 +9,12 @@ import pytest
 from conftest import mpirun
 
 SCRIPT = textwrap.dedent('''
-    import dataclasses, sys
+    import sys
     import numpy as np
     from mpi4py import MPI
     from fem_gouge import _compat, scenario
     from fem_gouge.band import BandProblem
-    from fem_gouge.runner import stepper_options
-    from fem_gouge.stepping import AdaptiveStepper
+    from fem_gouge.runner import simulate
 
     out, solver = sys.argv[1], sys.argv[2]
     scn = scenario.load("layer-2d").with_options(
@@ -26,19 +25,14 @@ SCRIPT = textwrap.dedent('''
     xy = _compat.dof_coordinates(prob.forms.V)[:n, :2]
     chi0 = _compat.values(prob.forms.u)[0:n * prob.bs:prob.bs]
     init = np.vstack(MPI.COMM_WORLD.allgather(np.column_stack([xy, chi0])))
-    stepper = AdaptiveStepper(prob, stepper_options(scn))
-    rows, times = [prob.series_row()], [0.0]
-    def on_step(info):
-        rows.append(prob.series_row())
-        times.append(stepper.state.t)
-    stepper.run(scn.loading.end_strain / scn.loading.gdot, on_step=on_step)
+    series, _ = simulate(scn, prob)
     prof = prob.profile()
-    vals = np.array([list(r.values()) for r in rows])
+    vals = np.array([series[k] for k in prob.series_columns])
     allv = MPI.COMM_WORLD.allgather(vals)
     assert all(np.array_equal(allv[0], v) for v in allv)        # same values on every rank
     if MPI.COMM_WORLD.rank == 0:
-        np.savez(out, t=np.array(times), init=init[np.lexsort(init[:, :2].T)],
-                 **{k: np.array([r[k] for r in rows]) for k in rows[0]},
+        np.savez(out, t=series["time"], init=init[np.lexsort(init[:, :2].T)],
+                 **{k: series[k] for k in prob.series_columns},
                  **{"profile_" + k: v for k, v in prof.items()})
 ''')
 

@@ -9,8 +9,7 @@ from mpi4py import MPI
 
 from fem_gouge import _compat, scenario
 from fem_gouge.band import SERIES_COLUMNS, BandProblem
-from fem_gouge.runner import stepper_options
-from fem_gouge.stepping import AdaptiveStepper
+from fem_gouge.runner import simulate
 
 END = 0.17      # just past the stress peak: the band has formed
 
@@ -23,15 +22,8 @@ def coarse(kind="band", **kw):
 
 def run(scn):
     prob = BandProblem(scn, comm=MPI.COMM_WORLD)
-    stepper = AdaptiveStepper(prob, stepper_options(scn))
-    rows, times = [prob.series_row()], [0.0]
-
-    def on_step(info):
-        rows.append(prob.series_row())
-        times.append(stepper.state.t)
-    stepper.run(scn.loading.end_strain / scn.loading.gdot, on_step=on_step)
-    series = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    series["t"] = np.array(times)
+    series, _ = simulate(scn, prob)
+    series["t"] = series["time"]
     return series, prob.profile(), prob
 
 
