@@ -30,6 +30,7 @@ from .energy import ENERGY_COLUMNS, EnergyBudget
 from .forms import BandForms, initial_chi
 from .params import ParameterError
 from .solver import BorderedSolver, NewtonOptions
+from .widths import level_set_width
 
 S_MAGNITUDE_FLOOR = 1e-3   # times s0: |s| below it is measured against this floor
 A_INCREASE_SLACK = 1e-12   # relative rounding allowed before "a increased" rejects a step
@@ -37,21 +38,6 @@ A_INCREASE_SLACK = 1e-12   # relative rounding allowed before "a increased" reje
 OUTPUT_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda")
 SERIES_COLUMNS = ("stress", "chi_center", "a_center", "gdot_pl_center", "a_edge", "mean_gdot_pl",
                   "band_width", "comminuted_width") + ENERGY_COLUMNS
-
-
-def level_set_width(y: np.ndarray, f: np.ndarray, level: float, above: bool = True) -> float:
-    """Measure of {y : f_h(y) > level} (above) or {f_h < level}, f_h the piecewise linear
-    interpolant of the nodal values f at the sorted nodes y."""
-    g = (f - level) if above else (level - f)
-    if y.size < 2:
-        return 0.0
-    g0, g1, length = g[:-1], g[1:], np.diff(y)
-    width = np.where((g0 > 0) & (g1 > 0), length, 0.0)
-    one = (g0 > 0) ^ (g1 > 0)
-    gp, gn = np.maximum(g0, g1), np.minimum(g0, g1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        width = width + np.where(one, length * gp / (gp - gn), 0.0)
-    return float(width.sum())
 
 
 class BandProblem:

@@ -1,7 +1,6 @@
 """PNG figures of a run, in the layout of the paper's Figs. 2-10 (matplotlib, off screen)."""
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
@@ -62,13 +61,9 @@ def grain_size(ax, curves: dict, column="a"):
 
 def read_profiles(directory: Path) -> dict:
     """{strain: {column: array}} from profiles/strain_<value>.csv."""
-    profiles = {}
-    for path in sorted(Path(directory).glob("strain_*.csv")):
-        with open(path) as f:
-            rows = list(csv.reader(f))
-        cols = rows[0]
-        data = np.array(rows[1:], dtype=float)
-        profiles[float(path.stem.split("_", 1)[1])] = {c: data[:, i] for i, c in enumerate(cols)}
+    from .output import read_series
+    profiles = {float(path.stem.split("_", 1)[1]): read_series(path)
+                for path in Path(directory).glob("strain_*.csv")}
     return dict(sorted(profiles.items()))
 
 

@@ -69,6 +69,7 @@ from scipy.integrate import solve_ivp
 from . import laws
 from . import scenario as scenario_mod
 from .params import ParameterError
+from .widths import level_set_width
 
 COMPLEX_STEP = 1e-30   # relative complex step; exact to round-off for any small value
 
@@ -311,18 +312,8 @@ def half_max_width(y: np.ndarray, v: np.ndarray, L: float) -> float:
     vmax = float(np.max(v))
     if not vmax > 0.0:
         return math.nan
-    thr = 0.5 * vmax
-    yy = np.concatenate([[-L], y, [L]])
-    vv = np.concatenate([[v[0]], v, [v[-1]]]) - thr
-    y0, y1, v0, v1 = yy[:-1], yy[1:], vv[:-1], vv[1:]
-    seg = y1 - y0
-    both = (v0 > 0) & (v1 > 0)
-    up = (v0 <= 0) & (v1 > 0)
-    down = (v0 > 0) & (v1 <= 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        frac_up = np.where(up, v1 / (v1 - v0), 0.0)
-        frac_down = np.where(down, v0 / (v0 - v1), 0.0)
-    return float(np.sum(seg * (both + frac_up + frac_down)))
+    return level_set_width(np.concatenate([[-L], y, [L]]),
+                           np.concatenate([[v[0]], v, [v[-1]]]), 0.5 * vmax)
 
 
 def richardson(values_h, values_h2, order: float, ratio: float = 2.0):

@@ -8,7 +8,8 @@ import pytest
 from mpi4py import MPI
 
 from fem_gouge import scenario
-from fem_gouge.band import SERIES_COLUMNS, BandProblem, level_set_width
+from fem_gouge.band import SERIES_COLUMNS, BandProblem
+from fem_gouge.widths import level_set_width
 from fem_gouge.runner import stepper_options
 from fem_gouge.stepping import AdaptiveStepper
 
