@@ -227,8 +227,11 @@ def _execute(scn, problem, stepper, out, stage, comm, quiet, prior) -> RunResult
         _save_checkpoint(scn, problem, stepper, stage, comm, wall)
     elif rank == 0:
         output.discard_staging(stage / "checkpoint")    # a finished run needs none
-    full = output.read_series(stage / "series.csv") if rank == 0 else series
-    summary = _summary(scn, problem, stepper, full, wall, status)
+    # the rows of an interrupted run, or of a resumed run before its restart, are only in
+    # series.csv (which rank 0 writes)
+    from_file = rank == 0 and (prior is not None or series is None)
+    full = output.read_series(stage / "series.csv") if from_file else series
+    summary = _summary(scn, problem, stepper, full, wall, status) if full is not None else None
     if rank == 0:
         output.write_json(stage / "summary.json", summary)
         if scn.output.plots and status == "complete":
