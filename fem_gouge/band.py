@@ -29,11 +29,10 @@ from . import mesh as mesh_mod
 from .energy import ENERGY_COLUMNS, EnergyBudget
 from .forms import BandForms, initial_chi
 from .params import ParameterError
+from .point import A_ROUNDOFF, S_MAGNITUDE_FLOOR
 from .solver import BorderedSolver, NewtonOptions
 from .widths import level_set_width
 
-S_MAGNITUDE_FLOOR = 1e-3   # times s0: |s| below it is measured against this floor
-A_INCREASE_SLACK = 1e-12   # relative rounding allowed before "a increased" rejects a step
 
 OUTPUT_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda")
 SERIES_COLUMNS = ("stress", "chi_center", "a_center", "gdot_pl_center", "a_edge", "mean_gdot_pl",
@@ -174,7 +173,7 @@ class BandProblem:
                  bool(np.any(u[0::self.bs] <= 0))]
         if fm.evolve_a:
             a, a_old = u[1::self.bs], u_old[1::self.bs]
-            flags += [bool(np.any(a <= 0)), bool(np.any(a > a_old * (1 + A_INCREASE_SLACK)))]
+            flags += [bool(np.any(a <= 0)), bool(np.any(a > a_old * (1 + A_ROUNDOFF)))]
         else:
             flags += [False, False]
         local = np.array(flags, dtype=np.int32)

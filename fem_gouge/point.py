@@ -16,6 +16,7 @@ from .scenario import Scenario
 
 
 A_ROUNDOFF = 1e-12   # a may not grow by more than round-off in a step (eq:adot3 has da/dt <= 0)
+S_MAGNITUDE_FLOOR = 1e-3   # times s0: |s| below it is measured against this floor (error norm)
 
 
 class PointProblem:
@@ -68,7 +69,7 @@ class PointProblem:
     def magnitude(self, u):
         """Error scale per entry: |s| (floor 1e-3 s0), chi^2 (error in 1/chi), a."""
         m = np.abs(u)
-        m[0] = max(m[0], 1e-3 * self.P.s0)
+        m[0] = max(m[0], S_MAGNITUDE_FLOOR * self.P.s0)
         m[1] = m[1] ** 2
         return m
 

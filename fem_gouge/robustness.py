@@ -21,8 +21,8 @@ import numpy as np
 
 from . import runner
 from .energy import ENERGY_COLUMNS
+from .point import A_ROUNDOFF
 
-A_SLACK = 1e-12          # relative round-off allowed in a <= a0 and a(t_{n+1}) <= a(t_n)
 FIRST_LAW_TOL = 1e-9     # |W_pl - U_frac - W_comp - Q| / max(|W_pl|, 1 J/m^3)
 
 
@@ -50,9 +50,9 @@ def check_step(prof: dict, prev_a, a0: float, where: str) -> list:
             out.append(f"non-finite {name} {where}")
     if np.any(chi <= 0):
         out.append(f"chi <= 0 {where} (min {chi.min():.3g})")
-    if np.any(a <= 0) or np.any(a > a0 * (1 + A_SLACK)):
+    if np.any(a <= 0) or np.any(a > a0 * (1 + A_ROUNDOFF)):
         out.append(f"a outside (0, a0] {where} (range {a.min():.3g} .. {a.max():.3g})")
-    if prev_a is not None and np.any(a > prev_a * (1 + A_SLACK)):
+    if prev_a is not None and np.any(a > prev_a * (1 + A_ROUNDOFF)):
         i = int(np.argmax(a / prev_a))
         out.append(f"a increased {where} at y = {prof['y'][i]:.4g} "
                    f"(by {a[i] / prev_a[i] - 1:.2e} relative)")
