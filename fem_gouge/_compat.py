@@ -49,6 +49,18 @@ def p1_space(mesh, components: int = 1):
     return fem.FunctionSpace(mesh, element)
 
 
+def p1_component_space(V):
+    """(Q, nodes): the scalar P1 space of one component of the blocked P1 space V (V itself
+    if it is scalar) and, for each local dof of Q (owned, then ghosts), its node in V."""
+    if V.dofmap.index_map_bs == 1:
+        return V, np.arange(V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts)
+    Q, dofs = V.sub(0).collapse()
+    dofs = np.asarray(dofs)
+    if np.any(dofs % V.dofmap.index_map_bs):
+        raise RuntimeError("unexpected dof layout of the collapsed P1 component space")
+    return Q, dofs // V.dofmap.index_map_bs
+
+
 def function(V, name: str | None = None):
     return fem.Function(V, name=name) if name else fem.Function(V)
 

@@ -1,5 +1,5 @@
 """The 1-D shear band problem (Sec. IX): chi(y, t), a(y, t) on [-L, L] and the uniform stress s(t),
-stepped by fem_gouge.stepping.AdaptiveStepper (backward Euler or BDF2).
+stepped by fem_gouge.stepping.AdaptiveStepper (variable-order BDF).
 
     scn = scenario.load("disorder-limited")
     prob = BandProblem(scn)                       # comm=MPI.COMM_WORLD
@@ -7,8 +7,8 @@ stepped by fem_gouge.stepping.AdaptiveStepper (backward Euler or BDF2).
     stepper.run(scn.loading.end_strain / scn.loading.gdot,
                 on_step=lambda info: rows.append(prob.series_row()))
 
-BandProblem implements the stepping protocol (comm, state, magnitude, try_step(t, h, base),
-trial_state, accept(dt)) and offers series_columns, series_row(), profile(), field_writer(path)
+BandProblem implements the stepping protocol (comm, state, rate, magnitude, error_blocks,
+try_step, trial_state, accept(dt)) and offers series_columns, series_row(), profile(), field_writer(path)
 and stats().  State layout: the locally owned field entries (chi, or chi and a interleaved per
 node), then s on the last rank only.  The forms (fem_gouge.forms) and the Newton solver
 (fem_gouge.solver) are dimension independent; kind = 'layer' runs them on the 2-D layer, where
@@ -24,9 +24,10 @@ import numpy as np
 from mpi4py import MPI
 
 from . import _compat
+from . import laws
 from . import layer as layer_mod
 from . import mesh as mesh_mod
-from .energy import ENERGY_COLUMNS, EnergyBudget
+from .energy import ENERGY_COLUMNS, EnergyBudget, local_rates
 from .forms import BandForms, initial_chi
 from .params import ParameterError
 from .point import A_ROUNDOFF, S_MAGNITUDE_FLOOR
@@ -43,8 +44,8 @@ class BandProblem:
     """The band problem of a Scenario on its mesh (or on `mesh` if given).
 
     forms.u / forms.s hold the Newton iterate (the trial state after a successful try_step),
-    forms.u_n / forms.s_n the base of the step (the accepted state for backward Euler, the
-    BDF2 combination otherwise) and forms.dt its h; the accepted state is kept apart."""
+    forms.u_n / forms.s_n the base of the step (fem_gouge.stepping: the BDF combination of past
+    states) and forms.dt its h; the accepted state is kept apart."""
 
     series_columns = SERIES_COLUMNS
 
@@ -79,20 +80,22 @@ class BandProblem:
         self.t = 0.0
         self._trial = None                   # (t_new, dt) of the last successful try_step
         self.energy = EnergyBudget()
-        self._energy_forms = {k: _compat.form(f) for k, f in fm.energy_rate_forms().items()}
-        self._mean_form = _compat.form(fm.gdot_pl * fm.dx_v)
 
-        # output: scalar P1 functions by nodal evaluation
-        self.Q = _compat.p1_space(self.mesh, 1)
+        # output: scalar P1 functions; the vertex rule makes every field a nodal law of the
+        # nodal unknowns, so they are set from the state without interpolation
+        self.Q, nodes = _compat.p1_component_space(fm.V)
+        self._chi_index = nodes * self.bs
         self.fields = {name: _compat.function(self.Q, name) for name in OUTPUT_FIELDS}
-        self._exprs = {}
-        for name, expr in fm.output_expressions().items():
-            if expr.ufl_domain() is None:          # a = a0, a Constant
-                _compat.values(self.fields[name])[:] = self.P.a0
-            else:
-                self._exprs[name] = _compat.expression(expr, self.Q)
+        _compat.values(self.fields["a"])[:] = self.P.a0
         self._n_q = _compat.owned_nodes(self.Q)
-        self._y_q = _compat.dof_coordinates(self.Q)[:self._n_q, mesh_mod.y_axis(self.mesh)]
+        y_q = _compat.dof_coordinates(self.Q)[:self._n_q, mesh_mod.y_axis(self.mesh)]
+        y_all = np.hstack(self.comm.allgather(y_q))
+        self._y_order = np.argsort(y_all, kind="stable")
+        self._y_sorted = y_all[self._y_order]
+        self._i_center = int(np.argmin(np.abs(self._y_sorted)))
+        self._i_edge = int(np.argmin(np.abs(self._y_sorted - self.L)))
+        # vertex-rule weights int v_i dx_v of the owned nodes, in the order of Q
+        self._w_q = self.solver.w[self._chi_index[:self._n_q]]
         self._midline = layer_mod.MidLine(self.mesh) if _compat.gdim(self.mesh) == 2 else None
         self._update_fields()
         self.rejections = {}
@@ -120,38 +123,48 @@ class BandProblem:
         return m
 
     def error_blocks(self) -> list:
-        """Index groups of state() for the stepper's block-wise RMS error norm: the chi entries,
-        the a entries (when a evolves) and s (present on the last rank only; empty elsewhere)."""
-        blocks = [np.arange(k, self.n_f, self.bs) for k in range(self.bs)]
-        blocks.append(np.arange(self.n_f, self.n_f + (1 if self.owns_s else 0)))
-        return blocks
+        """Slices of state() for the stepper's block-wise RMS error norm: the chi entries, the a
+        entries (when a evolves) and s (present on the last rank only; empty elsewhere)."""
+        return [slice(k, self.n_f, self.bs) for k in range(self.bs)] \
+            + [slice(self.n_f, self.n_f + (1 if self.owns_s else 0))]
 
-    def _set_base(self, base):
-        """forms.u_n, forms.s_n <- the base of the step (owned entries + s on the last rank)."""
-        fm = self.forms
-        if base is None:
-            _compat.values(fm.u_n)[:] = self._u_acc
-            _compat.set_constant(fm.s_n, self._s_acc)
+    def _load(self, function, constant, vec):
+        """function, constant <- vec (owned entries + s on the last rank), or the accepted
+        state when vec is None."""
+        if vec is None:
+            _compat.values(function)[:] = self._u_acc
+            _compat.set_constant(constant, self._s_acc)
             return
-        base = np.asarray(base, dtype=float)
-        _compat.values(fm.u_n)[:self.n_f] = base[:self.n_f]
-        _compat.scatter_forward(fm.u_n)
-        s = base[self.n_f] if self.owns_s else None
-        _compat.set_constant(fm.s_n, self.comm.bcast(s, root=self.solver.owner))
+        vec = np.asarray(vec, dtype=float)
+        _compat.values(function)[:self.n_f] = vec[:self.n_f]
+        _compat.scatter_forward(function)
+        s = vec[self.n_f] if self.owns_s else None
+        if self.comm.size > 1:
+            s = self.comm.bcast(s, root=self.solver.owner)
+        _compat.set_constant(constant, s)
 
     def _restore(self):
-        fm = self.forms
-        _compat.values(fm.u)[:] = self._u_acc
-        _compat.set_constant(fm.s, self._s_acc)
+        self._load(self.forms.u, self.forms.s, None)
 
-    def try_step(self, t: float, h: float, base=None):
-        """Solve (u - base)/h = f(u) by Newton from the accepted state (base None: the accepted
-        state, i.e. a backward Euler step of length h)."""
+    def rate(self) -> np.ndarray:
+        """du/dt at the accepted state: minus the scaled residual with base = state, h = 1."""
+        fm, sol = self.forms, self.solver
+        self._restore()
+        self._load(fm.u_n, fm.s_n, None)
+        _compat.set_constant(fm.dt, 1.0)
+        sol.x.array[:] = sol.pack()
+        sol.residual(None, sol.x, sol.r)
+        return -sol.r.array_r * sol.x_scale
+
+    def try_step(self, t: float, h: float, base=None, guess=None, newton=None,
+                 jacobian: str = "every"):
+        """Solve (u - base)/h = f(u) by Newton from guess (None: the accepted state; base None:
+        the accepted state, i.e. a backward Euler step of length h); see fem_gouge.stepping."""
         self._trial = None
-        self._set_base(base)
-        self._restore()                       # initial guess: the accepted state
+        self._load(self.forms.u_n, self.forms.s_n, base)
+        self._load(self.forms.u, self.forms.s, guess)
         _compat.set_constant(self.forms.dt, h)
-        ok, its, reason = self.solver.solve()
+        ok, its, reason = self.solver.solve(newton, jacobian)
         if ok:
             reason = self._check_trial()
             ok = reason == ""
@@ -169,16 +182,18 @@ class BandProblem:
         u = _compat.values(fm.u)[:self.n_f]
         u_old = self._u_acc[:self.n_f]
         s = _compat.constant_value(fm.s)
-        flags = [not (np.all(np.isfinite(u)) and math.isfinite(s)),
-                 bool(np.any(u[0::self.bs] <= 0))]
+        flags = [not (np.isfinite(u.sum()) and math.isfinite(s)),
+                 not u[0::self.bs].min(initial=np.inf) > 0]
         if fm.evolve_a:
             a, a_old = u[1::self.bs], u_old[1::self.bs]
-            flags += [bool(np.any(a <= 0)), bool(np.any(a > a_old * (1 + A_ROUNDOFF)))]
+            flags += [not a.min(initial=np.inf) > 0,
+                      bool((a - a_old * (1 + A_ROUNDOFF)).max(initial=-np.inf) > 0)]
         else:
             flags += [False, False]
-        local = np.array(flags, dtype=np.int32)
-        flags = np.empty_like(local)
-        self.comm.Allreduce(local, flags, op=MPI.MAX)
+        if self.comm.size > 1:
+            local = np.array(flags, dtype=np.int32)
+            flags = np.empty_like(local)
+            self.comm.Allreduce(local, flags, op=MPI.MAX)
         for flag, why in zip(flags, ("non-finite state", "chi <= 0", "a <= 0",
                                      "a increased (a must be non-increasing)")):
             if flag:
@@ -191,8 +206,14 @@ class BandProblem:
         if self._trial is None:
             raise RuntimeError("accept() without a successful try_step()")
         fm = self.forms
-        rates = {k: self._domain_mean(f) for k, f in self._energy_forms.items()}
-        self.energy.add(dt, rates)
+        h = _compat.constant_value(fm.dt)
+        u, base = _compat.values(fm.u), _compat.values(fm.u_n)
+        chi, a = self._nodal(u)
+        chi_b, a_b = self._nodal(base)
+        adot = (a - a_b) / h if fm.evolve_a else 0.0
+        rates = local_rates(self.P, _compat.constant_value(fm.s), chi, a,
+                                   (chi - chi_b) / h, adot)
+        self.energy.add(dt, dict(zip(rates, self._domain_means(list(rates.values())))))
         self._u_acc = _compat.values(fm.u).copy()
         self._s_acc = _compat.constant_value(fm.s)
         self._update_fields()
@@ -206,27 +227,45 @@ class BandProblem:
         """The accepted state on this rank (all local entries, ghosts included)."""
         return {"u": self._u_acc, "s": self._s_acc, "t": self.t,
                 "plastic_strain": _compat.values(self.fields["plastic_strain"]).copy(),
-                **self.energy.checkpoint_state()}
+                **self.solver.jacobian_state(), **self.energy.checkpoint_state()}
 
     def restore_state(self, data: dict):
         """Continue from checkpoint_state() of a run on the same mesh and number of ranks."""
         self._u_acc = np.array(data["u"], dtype=float)
         self._s_acc, self.t = float(data["s"]), float(data["t"])
         self.energy.restore_state(data)
+        self.solver.restore_jacobian_state(data)
         self._restore()
-        self._set_base(None)
+        self._load(self.forms.u_n, self.forms.s_n, None)
         self._update_fields()
         _compat.values(self.fields["plastic_strain"])[:] = data["plastic_strain"]
         self._trial = None
 
     # --- derived quantities ---------------------------------------------------------------------
-    def _domain_mean(self, compiled_form) -> float:
-        return self.comm.allreduce(_compat.assemble_scalar_local(compiled_form), op=MPI.SUM) \
-            / self.forms.volume
+    def _nodal(self, u: np.ndarray):
+        """(chi, a) at the owned nodes of Q from a local array of V (a: a0 if not evolved)."""
+        idx = self._chi_index[:self._n_q]
+        return u[idx], (u[idx + 1] if self.forms.evolve_a else self.P.a0)
+
+    def _domain_means(self, nodal: list) -> list:
+        """Domain means of nodal values (owned nodes of Q) by the vertex rule, sum_i w_i f_i /
+        |Omega|: what assembling f dx_v gives, without the assembly (collective)."""
+        local = np.array([self._w_q @ f if np.ndim(f) else f * self._w_q.sum() for f in nodal])
+        if self.comm.size > 1:
+            local = self.comm.allreduce(local, op=MPI.SUM)
+        return list(local / self.forms.volume)
 
     def _update_fields(self):
-        for name, ex in self._exprs.items():
-            _compat.interpolate(self.fields[name], ex)
+        """chi, a, gdot_pl, Lambda at the nodes of Q from the accepted state (eq:D_pl,
+        eq:Lambda_eq)."""
+        u, f = self._u_acc, self.fields
+        chi = u[self._chi_index]
+        _compat.values(f["chi"])[:] = chi
+        if self.forms.evolve_a:
+            _compat.values(f["a"])[:] = u[self._chi_index + 1]
+        a = _compat.values(f["a"])
+        _compat.values(f["gdot_pl"])[:] = laws.gdot_pl(self.P, self._s_acc, chi, a)
+        _compat.values(f["Lambda"])[:] = laws.Lambda(self.P, chi)
 
     @property
     def stress(self) -> float:
@@ -237,20 +276,18 @@ class BandProblem:
         mid-line)."""
         if self._midline is not None:
             return self._midline.sample({n: self.fields[n] for n in names})
-        local = np.vstack([self._y_q] + [_compat.values(self.fields[n])[:self._n_q]
-                                         for n in names])
-        allv = np.hstack(self.comm.allgather(local))
-        order = np.argsort(allv[0], kind="stable")
-        out = {"y": allv[0][order]}
-        out.update({n: allv[i + 1][order] for i, n in enumerate(names)})
+        local = np.vstack([_compat.values(self.fields[n])[:self._n_q] for n in names])
+        allv = local if self.comm.size == 1 else np.hstack(self.comm.allgather(local))
+        out = {"y": self._y_sorted}
+        out.update({n: allv[i][self._y_order] for i, n in enumerate(names)})
         return out
 
     def series_row(self) -> dict:
         """One row of the time series for the accepted state (collective; valid on every rank)."""
         g = self._gathered()
-        y = g["y"]
-        i0 = int(np.argmin(np.abs(y)))
-        iL = int(np.argmin(np.abs(y - self.L)))
+        y, i0, iL = g["y"], self._i_center, self._i_edge
+        if self._midline is not None:
+            i0, iL = int(np.argmin(np.abs(y))), int(np.argmin(np.abs(y - self.L)))
         gmax = float(g["gdot_pl"].max())
         row = dict(
             stress=self.stress,
@@ -258,7 +295,8 @@ class BandProblem:
             a_center=float(g["a"][i0]),
             gdot_pl_center=float(g["gdot_pl"][i0]),
             a_edge=float(g["a"][iL]),
-            mean_gdot_pl=self._domain_mean(self._mean_form),
+            mean_gdot_pl=self._domain_means(
+                [_compat.values(self.fields["gdot_pl"])[:self._n_q]])[0],
             band_width=level_set_width(y, g["gdot_pl"], 0.5 * gmax) if gmax > 0 else 0.0,
             comminuted_width=level_set_width(y, g["a"], 0.5 * self.P.a0, above=False),
         )

@@ -16,21 +16,24 @@ import numpy as np
 from .stepping import StepperState
 
 STEPPER_COUNTERS = ("steps", "rejected", "newton_failures", "newton_its")
+STEPPER_FLOATS = ("t", "h", "newton_rate")
 
 
 def _stepper_arrays(st: StepperState) -> dict:
-    out = {"stepper_t": st.t, "stepper_dt": st.dt,
-           "history_t": np.array([t for t, _ in st.history])}
-    for i, (_, u) in enumerate(st.history):
-        out[f"history_u{i}"] = u
+    out = {"stepper_order": st.order, "stepper_n_equal_steps": st.n_equal_steps,
+           "stepper_D": st.D}
+    for name in STEPPER_FLOATS:
+        out[f"stepper_{name}"] = getattr(st, name)
     for name in STEPPER_COUNTERS:
         out[f"stepper_{name}"] = getattr(st, name)
     return out
 
 
 def _stepper_state(data) -> StepperState:
-    history = [(float(t), np.array(data[f"history_u{i}"])) for i, t in enumerate(data["history_t"])]
-    return StepperState(t=float(data["stepper_t"]), dt=float(data["stepper_dt"]), history=history,
+    return StepperState(**{name: float(data[f"stepper_{name}"]) for name in STEPPER_FLOATS},
+                        order=int(data["stepper_order"]),
+                        n_equal_steps=int(data["stepper_n_equal_steps"]),
+                        D=np.array(data["stepper_D"]),
                         **{name: int(data[f"stepper_{name}"]) for name in STEPPER_COUNTERS})
 
 

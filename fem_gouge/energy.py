@@ -2,7 +2,7 @@
 
 Rates are evaluated at the end of each time step with the time derivatives the step used
 (udot = (u - base)/h, see stepping.py), and integrated over time by the trapezoidal rule
-(second order, like BDF2); heat is the remainder of the first law in every rate, so
+(second order); heat is the remainder of the first law in every rate, so
 plastic work = fracture energy + compaction work + heat holds to round-off.
 """
 from __future__ import annotations

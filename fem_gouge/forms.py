@@ -38,7 +38,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from . import _compat, energy, laws
+from . import _compat, laws
 from .mesh import y_axis
 from .params import Params, ParameterError
 
@@ -85,7 +85,7 @@ class BandForms:
     diffusion_degree  Gauss degree of the diffusion integral
 
     Attributes used by the solver and the problems: V, u (the new state), u_n (the base of the
-    step; Functions on V), s, s_n, dt (Constants: new stress, its base, h), chi, a, gdot_pl (UFL, at the new state), F, J (field residual and Jacobian), and
+    step; Functions on V), s, s_n, dt (Constants: new stress, its base, h), chi, a (UFL, at the new state), F, J (field residual and Jacobian), and
     when evolve_s: F_ds (dR_fields/ds, linear), G (int gdot_pl dx_v), G_du (linear), G_ds
     (functional), volume (int 1 dx_v, allreduced).
     """
@@ -149,8 +149,6 @@ class BandForms:
             self.G_du = ufl.derivative(self.G, self.u, v)
             self.G_ds = ufl.diff(g, S) * self.dx_v
 
-        # Plain (variable-free) expressions of the new state, for output and energy.
-        self.gdot_pl = laws.gdot_pl(P, self.s, chi, a)
         self.mass = sum(v[i] for i in range(len(self.components))) * self.dx_v \
             if self.evolve_a else v * self.dx_v
         one = _compat.constant(mesh, 1.0)
@@ -168,17 +166,3 @@ class BandForms:
         """d s_rate / d <gdot_pl> by a complex step (exact for the affine eq:sdot2)."""
         h = 1e-20 * max(1.0, abs(mean_gdot_pl))
         return float(np.imag(laws.s_rate(self.P, self.gdot, mean_gdot_pl + 1j * h)) / h)
-
-    # --- energy rates at the new state (Sec. VIII) --------------------------------------------
-    def energy_rate_forms(self) -> dict:
-        """{column: UFL functional int rate dx_v} with chidot = (chi - chi_n)/dt and
-        adot = (a - a_n)/dt, the increments of the step just taken."""
-        chidot = (self.chi - self.chi_n) / self.dt
-        adot = (self.a - self.a_n) / self.dt if self.evolve_a else 0.0
-        rates = energy.local_rates(self.P, self.s, self.chi, self.a, chidot, adot)
-        return {k: r * self.dx_v for k, r in rates.items()}
-
-    # --- output expressions (P1 by nodal evaluation) -----------------------------------------
-    def output_expressions(self) -> dict:
-        return {"chi": self.chi, "a": self.a, "gdot_pl": self.gdot_pl,
-                "Lambda": laws.Lambda(self.P, self.chi)}

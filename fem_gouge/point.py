@@ -4,8 +4,9 @@
     dchi/dt = chi_source(s, chi, a)             (eq:chidot)
     da/dt   = a_rate(s, chi, a)                 (eq:adot1), only when kappa0 > 0
 
-Each backward Euler step is solved by Newton's method with the exact Jacobian, computed by
-complex-step differentiation of the laws (exact to round-off, no truncation error).
+Each implicit step (fem_gouge.stepping) is solved by Newton's method with the exact Jacobian at
+every iteration, computed by complex-step differentiation of the laws (exact to round-off, no
+truncation error); three unknowns make keeping a Jacobian pointless.
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ S_MAGNITUDE_FLOOR = 1e-3   # times s0: |s| below it is measured against this flo
 
 
 class PointProblem:
-    """Backward Euler steps of the homogeneous equations, in the stepping protocol."""
+    """Implicit steps of the homogeneous equations, in the stepping protocol."""
 
     comm = None
 
@@ -28,12 +29,9 @@ class PointProblem:
         self.P = scn.params
         self.gdot = scn.loading.gdot
         self.breakage = self.P.kappa0 > 0.0
-        self.newton_rtol = scn.solver.newton_rtol
-        self.newton_max_it = scn.solver.newton_max_it
         u0 = [scn.loading.s_init, scn.initial.chibar] + ([self.P.a0] if self.breakage else [])
         self.u = np.array(u0, dtype=float)
         self._trial = None
-        self._newton_atol = np.array([1e-6 * self.P.s0, 1e-8] + ([1e-8 * self.P.a0] if self.breakage else []))
         self.budget = energy.EnergyBudget()
 
     # --- unknowns -----------------------------------------------------------------------------
@@ -76,13 +74,20 @@ class PointProblem:
     def trial_state(self):
         return self._trial.copy()
 
-    def try_step(self, t, h, base=None):
-        """Newton on F(u) = u - base - h f(u) = 0 from the accepted state; ok=False if it fails."""
+    def rate(self):
+        return self.rhs(self.u)
+
+    def try_step(self, t, h, base=None, guess=None, newton=None, jacobian="every"):
+        """Newton on F(u) = u - base - h f(u) = 0 from guess (default: the accepted state),
+        until newton.check (a fem_gouge.stepping.NewtonTest) says converged; ok=False if it
+        fails.  The Jacobian is evaluated at every iteration, whatever `jacobian` asks."""
         u_old = self.u
         base = u_old if base is None else base
-        u = u_old.copy()
+        u = (u_old if guess is None else np.asarray(guess, dtype=float)).copy()
         eye = np.eye(u.size)
-        for it in range(1, self.newton_max_it + 1):
+        verdict, it = newton.CONTINUE, 0
+        while verdict == newton.CONTINUE:
+            it += 1
             F = u - base - h * self.rhs(u)
             du = np.linalg.solve(eye - h * self.jacobian(u), -F)
             # keep chi and a positive: shorten the Newton step if it would cross zero
@@ -92,10 +97,9 @@ class PointProblem:
             u = u + lam * du
             if not np.all(np.isfinite(u)):
                 return False, it, "Newton produced a non-finite state"
-            if lam == 1.0 and np.all(abs(du) <= self.newton_rtol * (abs(u) + self._newton_atol)):
-                break
-        else:
-            return False, self.newton_max_it, f"Newton did not converge in {self.newton_max_it} iterations"
+            verdict = newton.check(it, lam * du)
+        if verdict == newton.DIVERGED:
+            return False, it, f"Newton did not converge in {it} iterations"
         if u[1] <= 0.0 or (self.breakage and (u[2] <= 0.0 or u[2] > u_old[2] * (1 + A_ROUNDOFF))):
             return False, it, "chi or a left its admissible range (chi > 0, 0 < a <= a_old)"
         self._trial, self._trial_rate = u, (u - base) / h

@@ -69,7 +69,8 @@ def build_problem(scn: Scenario, comm=None):
 def stepper_options(scn: Scenario) -> StepperOptions:
     g, sol = scn.loading.gdot, scn.solver
     return StepperOptions(method=sol.integrator, rtol=sol.rtol, dt_initial=sol.dt_initial_strain / g,
-                          dt_max=sol.dt_max_strain / g, dt_min=sol.dt_min, fixed=sol.fixed_dt)
+                          dt_max=sol.dt_max_strain / g, dt_min=sol.dt_min, fixed=sol.fixed_dt,
+                          newton_rtol=sol.newton_rtol, newton_max_it=sol.newton_max_it)
 
 
 def milestone_strains(scn: Scenario) -> list[float]:

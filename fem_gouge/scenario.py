@@ -72,8 +72,10 @@ class MeshOptions:
 
 @dataclass(frozen=True)
 class SolverOptions:
-    integrator: str = _p("bdf2", "-", "-", "-", "'bdf2' (variable-step BDF2) or 'euler' (backward "
-                         "Euler)", check="choice", choices=("bdf2", "euler"))
+    integrator: str = _p("ndf", "-", "-", "-", "'ndf' (variable-order NDF, orders 1-5), 'bdf' "
+                         "(variable-order BDF, 1-5), 'bdf2' (BDF, 1-2) or 'euler' (backward "
+                         "Euler)", check="choice",
+                         choices=("ndf", "bdf", "bdf2", "euler"))
     rtol: float = _p(1e-6, "-", "1", "-", "relative local error per time step (chi: error in 1/chi)")
     dt_initial_strain: float = _p(1e-4, "-", "1", "-", "first step, as strain gdot dt")
     dt_max_strain: float = _p(5e-3, "-", "1", "-", "largest step, as strain gdot dt")
@@ -81,8 +83,11 @@ class SolverOptions:
     fixed_dt: bool = _p(False, "-", "-", "-", "constant dt = min(dt_initial_strain, dt_max_strain)"
                         "/gdot, no error control",
                         check="any")
-    newton_rtol: float = _p(1e-10, "-", "1", "-", "Newton relative residual tolerance")
-    newton_max_it: int = _p(30, "-", "-", "-", "Newton iteration limit per step")
+    newton_rtol: float = _p(1e-10, "-", "1", "-", "fixed_dt: Newton's relative accuracy (adaptive "
+                            "steps: a fraction of rtol)")
+    newton_max_it: int = _p(30, "-", "-", "-", "Newton iteration limit of a full Newton solve "
+                            "(fixed_dt, and the last resort of an adaptive step, whose simplified "
+                            "Newton gets 4)")
     linear_solver: str = _p("lu", "-", "-", "-", "'lu' (MUMPS) or 'krylov'", check="choice",
                             choices=("lu", "krylov"))
 

@@ -1,4 +1,4 @@
-"""One implicit Euler step of the band problem: a PETSc SNES on the bordered system
+"""One implicit step of the band problem: a PETSc SNES on the bordered system
 
         [ J_ff  J_fs ] [du]     [R_f]        f = the P1 fields (chi, and a when it evolves)
         [ J_sf  J_ss ] [ds] = - [R_s]        s = the uniform stress (one global unknown)
@@ -37,6 +37,14 @@ dimensionless residuals dt R_i / (w_i scale_i) (w_i = lumped mass of node i; for
 i.e. each row is "increment minus dt times rate" in units of its own unknown.  This diagonal
 scaling does not change the Newton iterates; it makes the SNES norms (rtol on the residual,
 the line search merit) weigh chi, a and s alike instead of being dominated by s in Pa.
+
+Newton with a kept Jacobian (`solve(newton=..., jacobian='kept')`, what the time stepper
+uses).  In the scaled unknowns the step Jacobian is exactly I - h K, K the Jacobian of the rates
+(the lumped time term is the identity), so K is kept from the last fresh evaluation and the matrix
+for a new h is rebuilt from it without any assembly; the factorisation is redone only when h
+changes (PETSc's PCSetUp skips it when the matrix is unchanged).  The iteration stops when the
+stepper's NewtonTest says so (SNES convergence test), on the update dy.  Without a NewtonTest
+(`solve()`) it is plain Newton to rtol/atol with a fresh Jacobian at every iteration.
 
 Line search: 'basic' (the full Newton step) after a positivity pre-check that halves the
 step until chi > 0 and a > 0 at every node (as fem_gouge.point does).  Backtracking ('bt', kept
@@ -130,6 +138,10 @@ class BorderedSolver:
         self.x = PETSc.Vec().createMPI((self.n_loc, self.N), comm=self.comm)
         self.r = self.x.duplicate()
         self._build_matrix()
+        self._jacobian_mode = "every"        # 'every' iteration, 'fresh' at the first, 'kept'
+        self._newton = None
+        self._K = np.zeros_like(self._vals)  # the kept rate Jacobian K (CSR values of M)
+        self._K_h, self._K_valid = None, False
         self.snes = self._make_snes()
         self.total_its = 0
         self.total_linear = 0
@@ -161,6 +173,9 @@ class BorderedSolver:
         self._rows_of_entry = rows_of_entry
         self._ff_col_scale = self.comp_scale[aj % self.bs]
         self._vals = np.zeros(len(new_aj))
+        self._identity = np.zeros(len(new_aj))      # I in the CSR layout of M
+        rows = np.repeat(np.arange(len(new_ai) - 1), np.diff(new_ai))
+        self._identity[new_aj == rows + self.f0] = 1.0
         M = PETSc.Mat().createAIJ(((self.n_loc, self.N), (self.n_loc, self.N)), comm=self.comm)
         M.setPreallocationCSR((self._ai, self._aj))
         M.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
@@ -183,18 +198,24 @@ class BorderedSolver:
         """Set fields and s from the dimensionless Newton vector; False if chi <= 0 or a <= 0
         anywhere (collective)."""
         xa = x.array_r * self.x_scale
-        arr = _compat.values(self.forms.u)
-        arr[:self.n_f] = xa[:self.n_f]
-        _compat.scatter_forward(self.forms.u)
-        if self.has_s:
+        fields = xa[:self.n_f]
+        _compat.values(self.forms.u)[:self.n_f] = fields
+        bad = not fields.min(initial=np.inf) > 0.0
+        if self.size > 1:
+            _compat.scatter_forward(self.forms.u)
             s = xa[self.n_f] if self.n_s else None
-            _compat.set_constant(self.forms.s, self.comm.bcast(s, root=self.owner))
-        bad = bool(np.any(~(xa[:self.n_f] > 0.0)))
-        return not self.comm.allreduce(bad, op=MPI.LOR)
+            if self.has_s:
+                _compat.set_constant(self.forms.s, self.comm.bcast(s, root=self.owner))
+            bad = self.comm.allreduce(bad, op=MPI.LOR)
+        elif self.has_s:
+            _compat.set_constant(self.forms.s, xa[self.n_f])
+        return not bad
+
+    def _sum(self, local: float) -> float:
+        return local if self.size == 1 else self.comm.allreduce(local, op=MPI.SUM)
 
     def _mean(self) -> float:
-        return self.comm.allreduce(_compat.assemble_scalar_local(self.G_c), op=MPI.SUM) \
-            / self.forms.volume
+        return self._sum(_compat.assemble_scalar_local(self.G_c)) / self.forms.volume
 
     # --- SNES callbacks ------------------------------------------------------------------------
     def residual(self, snes, x, r):
@@ -213,6 +234,8 @@ class BorderedSolver:
         r.array[:] = dt * self.r_unit * out
 
     def jacobian(self, snes, x, J, P):
+        if self._jacobian_mode == "kept":
+            return                           # M is I - h K for this h already (see solve)
         self.unpack(x)
         dt = _compat.constant_value(self.forms.dt)
         _compat.assemble_matrix_into(self.A_ff, self.J_c)
@@ -229,15 +252,41 @@ class BorderedSolver:
             k = self.forms.ds_rate_dmean(mean) / self.forms.volume
             row_local = -k * self.b_G_du.array_r[:self.n_f]
             gathered = self.comm.gather(row_local, root=self.owner)
-            G_ds = self.comm.allreduce(_compat.assemble_scalar_local(self.G_ds_c), op=MPI.SUM)
+            G_ds = self._sum(_compat.assemble_scalar_local(self.G_ds_c))
             if self.n_s:
                 row = np.concatenate(gathered)
                 col_scale = np.tile(self.comp_scale, self.N_f // self.bs)
                 J_ss = 1.0 / dt - k * G_ds
                 srow = np.concatenate([row * col_scale, [J_ss * sc]]) * dt / sc
                 vals[len(vals) - self.N:] = srow
+        self._K[:] = (self._identity - vals) / dt       # keep K = (I - J)/h for later steps
+        self._K_h, self._K_valid = dt, True
+        if self._jacobian_mode == "fresh":
+            self._jacobian_mode = "kept"
+        self._set_matrix_values(vals)
+
+    def _set_matrix_values(self, vals):
         self.M.setValuesCSR(self._ai, self._aj, vals)
         self.M.assemble()
+
+    def _matrix_for_kept_jacobian(self, h: float):
+        """M <- I - h K (no assembly); a no-op when M already is that matrix."""
+        if h != self._K_h:
+            self._vals[:] = self._identity - h * self._K
+            self._K_h = h
+            self._set_matrix_values(self._vals)
+
+    def jacobian_state(self) -> dict:
+        """The kept Jacobian (checkpoint/restart: a resumed run continues with the same one)."""
+        return {"jacobian_K": self._K.copy(), "jacobian_h": self._K_h,
+                "jacobian_valid": self._K_valid}
+
+    def restore_jacobian_state(self, data: dict):
+        self._K[:] = data["jacobian_K"]
+        self._K_valid = bool(data["jacobian_valid"])
+        self._K_h = None
+        if self._K_valid:
+            self._matrix_for_kept_jacobian(float(data["jacobian_h"]))
 
     _count = 0
 
@@ -302,18 +351,37 @@ class BorderedSolver:
         """Halve the Newton step (PETSc: x_new = x - lambda y) until chi, a > 0 everywhere."""
         xa, ya = x.array_r[:self.n_f], y.array_r[:self.n_f]
         lam = 1.0
-        while lam > 1e-4 and np.any(xa - lam * ya <= 0.0):
-            lam *= 0.5
-        lam = self.comm.allreduce(lam, op=MPI.MIN)
+        if not (xa - ya).min(initial=np.inf) > 0.0:
+            while lam > 1e-4 and np.any(xa - lam * ya <= 0.0):
+                lam *= 0.5
+        if self.size > 1:
+            lam = self.comm.allreduce(lam, op=MPI.MIN)
         if lam < 1.0:
             y.scale(lam)
         self.damped_steps += lam < 1.0
 
     # --- one step ------------------------------------------------------------------------------
-    def solve(self):
-        """Newton from the current content of forms.u / forms.s (the initial guess).
-        Returns (converged, iterations, reason text)."""
+    def solve(self, newton=None, jacobian: str = "every"):
+        """Newton from the current content of forms.u / forms.s (the initial guess), with
+        forms.dt the step's h.  newton: a fem_gouge.stepping.NewtonTest deciding convergence on
+        the updates; None: plain Newton to NewtonOptions rtol/atol.  jacobian: 'kept' (from an
+        earlier solve, for this h), 'fresh' (at the guess, then kept) or 'every' (at every
+        iteration).  Returns (converged, iterations, reason text)."""
+        if jacobian not in ("kept", "fresh", "every"):
+            raise ValueError(f"jacobian = {jacobian!r}: expected 'kept', 'fresh' or 'every'")
         self.x.array[:] = self.pack()
+        self._newton = newton
+        if newton is None:
+            self.snes.setConvergenceTest("default")
+            self.snes.setTolerances(max_it=self.options.max_it)
+        else:
+            self.snes.setConvergenceTest(self._newton_converged)
+            self.snes.setTolerances(max_it=newton.max_it)
+        if jacobian == "kept" and not self._K_valid:
+            jacobian = "fresh"
+        self._jacobian_mode = jacobian
+        if jacobian == "kept":
+            self._matrix_for_kept_jacobian(_compat.constant_value(self.forms.dt))
         try:
             self.snes.solve(None, self.x)
         except PETSc.Error as exc:
@@ -328,6 +396,20 @@ class BorderedSolver:
             return False, its, f"Newton did not converge (SNES reason {_reason_name(reason)})"
         return True, its, ""
 
+    def _newton_converged(self, snes, it, norms):
+        """SNES convergence test: the NewtonTest on the update (in physical units)."""
+        fnorm = norms[2]
+        if not np.isfinite(fnorm):
+            return PETSc.SNES.ConvergedReason.DIVERGED_FNORM_NAN
+        if it == 0:
+            return PETSc.SNES.ConvergedReason.ITERATING
+        verdict = self._newton.check(it, snes.getSolutionUpdate().array_r * self.x_scale)
+        if verdict > 0:
+            return PETSc.SNES.ConvergedReason.CONVERGED_SNORM_RELATIVE
+        if verdict < 0:
+            return PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT
+        return PETSc.SNES.ConvergedReason.ITERATING
+
     def index_sets(self):
         """(fields, s) PETSc index sets of the Newton vector: the PCFIELDSPLIT split of
         'krylov'; the s set is empty without an s unknown (and on all but the last rank)."""
@@ -339,6 +421,7 @@ class BorderedSolver:
     def evaluate(self, x_local: np.ndarray):
         """(residual, Jacobian as a dense global array on every rank) at x (dimensionless)."""
         self.x.array[:] = x_local
+        self._jacobian_mode = "every"
         self.residual(self.snes, self.x, self.r)
         self.jacobian(self.snes, self.x, self.M, self.M)
         r = np.concatenate(self.comm.allgather(self.r.array_r.copy()))

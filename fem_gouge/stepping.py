@@ -1,41 +1,57 @@
-"""Adaptive implicit time stepping (backward Euler or variable-step BDF2), shared by the 0-D,
-1-D and 2-D problems.
+"""Adaptive implicit time stepping, shared by the 0-D, 1-D and 2-D problems: the backward
+differentiation formulas of orders 1 to 5 in the quasi-constant step-size form of Shampine &
+Reichelt (The MATLAB ODE suite, SIAM J. Sci. Comput. 18, 1997; the algorithm of MATLAB's ode15s
+and SciPy's BDF), with a simplified Newton iteration whose Jacobian is kept over many steps.
+
+Methods (the scenario option `integrator`):
+  'bdf'    variable order 1..5 (the default): the order and the step follow the local error
+  'bdf2'   variable order 1..2
+  'euler'  backward Euler (order 1 only)
 
 The controller knows nothing of the physics.  A problem offers:
 
     comm                      an mpi4py communicator (None for a serial problem)
     state() -> ndarray        the locally owned entries of the accepted state
+    rate() -> ndarray         du/dt = f(u) at the accepted state (same layout as state())
     magnitude(u) -> ndarray   the size of each entry of u against which the relative tolerance
-                              is measured (same layout as state()); e.g. |s| with a floor, chi^2
-                              for chi (gdot_pl ~ exp(-1/chi) makes d ln gdot_pl = dchi/chi^2)
-    try_step(t, h, base=None) -> (ok, newton_its, reason)
-                              solve  (u - base)/h = f(u)  for the state at the end of the step,
-                              base=None meaning the accepted state (a backward Euler step of size
-                              h).  BDF2 is this same solve with base and h from the history.
-                              ok is False when Newton fails or the result is unphysical.
-    error_blocks() -> [index arrays]   (optional) groups of local entries (e.g. one field, or
-                              the stress); the error is then the worst block's root mean square
-                              rather than the worst entry, as ODE codes measure it, so that a
-                              sharp front crossing a few nodes does not set the step alone
+                              is measured; e.g. |s| with a floor, chi^2 for chi (gdot_pl ~
+                              exp(-1/chi) makes d ln gdot_pl = dchi/chi^2)
+    error_blocks() -> [slices]   (optional) groups of local entries (one field, or the
+                              stress); norms are then the worst block's root mean square rather
+                              than the worst entry, so that a sharp front crossing a few nodes
+                              does not set the step alone
+    try_step(t, h, base, guess, newton, jacobian) -> (ok, newton_its, reason)
+                              solve  (u - base)/h = f(u)  for the state at the end of the step by
+                              a Newton iteration from u = guess (None: the accepted state), each
+                              update dy passed to newton.check(k, dy) (a NewtonTest) until it
+                              says converged or diverged; jacobian 'kept': the problem may keep
+                              df/du from an earlier state (a simplified Newton method), 'fresh':
+                              evaluate it at the guess, 'every': at every iteration.  ok is
+                              False when Newton fails (reason starting with "Newton") or the
+                              result is unphysical (any other reason).
     trial_state() -> ndarray  the result of the last successful try_step
     accept(dt)                make the trial state the accepted state; dt is the step's length
 
-Both methods write the time derivative at the new time as udot = (u - base)/h:
-  backward Euler: base = u_n, h = dt;
-  BDF2 (step ratio w = dt/dt_n): udot = a0 u + a1 u_n + a2 u_{n-1}, a0 = (1+2w)/((1+w) dt),
-  a1 = -(1+w)/dt, a2 = w^2/((1+w) dt); so h = 1/a0 and base = -(a1 u_n + a2 u_{n-1})/a0.
+The BDF of order k with constant step h, written with the backward differences D^j u_n stored
+(scaled by h^j) in the rows of D, predicts u_pred = sum_{j<=k} D^j u_n and solves
+    (u - base)/c = f(u),   c = h / gamma_k,   base = u_pred - sum_{j=1..k} gamma_j D^j u_n / gamma_k,
+gamma_j = sum_{i<=j} 1/i.  The local error is e = (u - u_pred) / (k + 1); the step is accepted
+when its scaled norm |e_i| / (rtol max(magnitude(u_n), magnitude(u))_i) is <= 1.  A step size
+change rescales D (the interpolating polynomial is kept, `change_D`), so the step is changed only
+every k + 1 steps, or when a step is rejected or must land on an output time; the order moves by
+at most one after k + 1 equal steps, to the neighbour order that allows the largest next step.
+Newton stops when the update, times the convergence rate, is below newton_tol in the same scaled
+norm (NewtonTest), or fails when it converges too slowly; then a fresh Jacobian is tried, then
+full Newton from the accepted state, then the step is halved.  A result the problem rejects as unphysical (chi <= 0, a increasing)
+is retried at order 1, where backward Euler keeps chi > 0 and a non-increasing.
 
-Local error estimates (the step is accepted when the scaled error |e_i| / (rtol magnitude_i),
-its maximum or its block-wise root mean square, is <= 1):
-  backward Euler: e = (dt/2)(f(u_new) - f(u_n)) = (du - dt du_n/dt_n)/2, since backward Euler
-  makes f(u_n) = (u_n - u_{n-1})/dt_n exactly;
-  BDF2: Milne's device, e = C/(C + P) |u_new - u_pred| with u_pred the quadratic extrapolation
-  of the last three states, C u''' the method's local error and P u''' the extrapolation's.
+With fixed steps (no error control) the order rises from 1 to the method's highest one after
+k + 1 steps at each order, and Newton converges to newton_rtol.
 
 Why not PETSc TS, which has BDF and adaptivity: the same controller drives the 0-D problem (three
 numbers, no PETSc objects), it lands exactly on the output strains, and its whole state is a few
 arrays, so a checkpoint continues a run bit for bit; TS keeps its BDF history and adaptor state
-internal, where petsc4py 3.18 cannot save and restore them.
+internal, where petsc4py 3.18 cannot save and restore them (and TSBDF has a fixed order).
 """
 from __future__ import annotations
 
@@ -49,33 +65,65 @@ class StepSizeError(RuntimeError):
     """The step size fell below its floor: the run cannot continue."""
 
 
-METHODS = ("bdf2", "euler")
+MAX_ORDER = 5
+GAMMA = np.concatenate([[0.0], np.cumsum(1.0 / np.arange(1, MAX_ORDER + 1))])
+# Klopfenstein-Shampine NDF coefficients (Shampine & Reichelt, Table 2.1) for orders 2-4; order 1
+# keeps kappa = 0 (backward Euler: chi > 0 and a non-increasing) and order 5 is the BDF
+KAPPA_NDF = np.array([0.0, 0.0, -1.0 / 9.0, -0.0823, -0.0415, 0.0, 0.0])
+METHODS = {"ndf": (5, KAPPA_NDF), "bdf": (5, np.zeros(7)), "bdf2": (2, np.zeros(7)),
+           "euler": (1, np.zeros(7))}    # method -> (highest order, kappa per order)
+NEWTON_MAX_IT = 4                                # adaptive steps: iterations before giving up
 
 
 @dataclass
 class StepperOptions:
-    method: str = "bdf2"          # 'bdf2' or 'euler' (backward Euler)
+    method: str = "bdf"           # 'bdf' (orders 1-5), 'bdf2' (orders 1-2), 'euler' (order 1)
     rtol: float = 1e-4            # relative local error per step
     dt_initial: float = 1e-3      # first step (s)
     dt_min: float = 1e-12         # floor (s): below it the run stops with StepSizeError
     dt_max: float = math.inf      # ceiling (s)
-    growth_max: float = 2.0       # largest growth factor (BDF2 is zero-stable below 2.414)
-    shrink_min: float = 0.1       # smallest factor after an error rejection
-    shrink_newton: float = 0.25   # factor after a failed Newton solve
-    safety: float = 0.8
+    growth_max: float = 10.0      # largest step growth factor
+    shrink_min: float = 0.2       # smallest factor after an error rejection
+    shrink_newton: float = 0.5    # factor after a failed Newton solve
+    safety: float = 0.9
     fixed: bool = False           # constant dt = min(dt_initial, dt_max), no error control
+    newton_rtol: float = 1e-10    # fixed steps: Newton's relative accuracy
+    newton_max_it: int = 30       # fixed steps: Newton iteration limit
+
+    @property
+    def max_order(self) -> int:
+        return METHODS[self.method][0]
+
+    def coefficients(self):
+        """(alpha, error_const) per order: alpha_k = (1 - kappa_k) gamma_k and the error
+        e = error_const_k (u - u_pred), error_const_k = kappa_k gamma_k + 1/(k + 1)."""
+        kappa = METHODS[self.method][1][:MAX_ORDER + 2]
+        gamma = np.concatenate([GAMMA, [GAMMA[-1] + 1.0 / (MAX_ORDER + 1)]])
+        return (1.0 - kappa) * gamma, kappa * gamma + 1.0 / np.arange(1, MAX_ORDER + 3)
+
+    @property
+    def newton_tol(self) -> float:
+        """Newton tolerance in units of the error norm: SciPy's BDF choice, between 10 eps/rtol
+        and 0.03; with fixed steps the norm is scaled by newton_rtol instead of rtol, and the
+        tolerance is 1."""
+        if self.fixed:
+            return 1.0
+        return max(10 * np.finfo(float).eps / self.rtol, min(0.03, self.rtol ** 0.5))
 
 
 @dataclass
 class StepperState:
     """Everything needed to continue a run exactly (checkpoint/restart)."""
     t: float = 0.0
-    dt: float = 0.0
-    history: list = field(default_factory=list)   # [(t, u)] of the last accepted states, newest last
+    h: float = 0.0                 # the step size of D
+    order: int = 1
+    n_equal_steps: int = 0         # steps taken with this h and order
+    D: np.ndarray | None = None    # (MAX_ORDER + 3, n) scaled backward differences, D[0] = u_n
     steps: int = 0
     rejected: int = 0
     newton_failures: int = 0
     newton_its: int = 0
+    newton_rate: float = 1.0       # NewtonTest's convergence rate, carried over
 
 
 @dataclass
@@ -86,16 +134,49 @@ class StepInfo:
     milestone: float | None = None
 
 
-def _lagrange_extrapolate(ts, us, t):
-    """Value at t of the polynomial through the points (ts[i], us[i])."""
-    out = np.zeros_like(us[0])
-    for i, (ti, ui) in enumerate(zip(ts, us)):
-        w = 1.0
-        for j, tj in enumerate(ts):
-            if j != i:
-                w *= (t - tj) / (ti - tj)
-        out = out + w * ui
-    return out
+def _rescale_matrix(order: int, factor: float) -> np.ndarray:
+    """R of Shampine & Reichelt (2.1): D_new = (R U)^T D for a step size change by `factor`."""
+    i = np.arange(1, order + 1)[:, None]
+    j = np.arange(1, order + 1)
+    M = np.zeros((order + 1, order + 1))
+    M[1:, 1:] = (i - 1 - factor * j) / i
+    M[0] = 1.0
+    return np.cumprod(M, axis=0)
+
+
+def change_D(D: np.ndarray, order: int, factor: float):
+    """Rescale the differences D (in place) from step h to factor * h."""
+    RU = _rescale_matrix(order, factor) @ _rescale_matrix(order, 1.0)
+    D[:order + 1] = RU.T @ D[:order + 1]
+
+
+class NewtonTest:
+    """Convergence test of one step's Newton iteration, CVODE's (Hindmarsh et al., ACM TOMS 31,
+    2005, Sec. 2.1): with |dy_k| the norm of the k-th update and the convergence rate
+    rate = max(0.3 rate, |dy_k| / |dy_{k-1}|) carried over from step to step (1 after a fresh
+    Jacobian), converged when min(1, rate) |dy_k| <= tol, failed when |dy_k| > 2 |dy_{k-1}| or
+    after max_it updates.  So a step whose first update is already small (a good predictor, a
+    good Jacobian) takes one iteration.  norm: dy (local entries) -> float, collective."""
+
+    CONTINUE, CONVERGED, DIVERGED = 0, 1, -1
+
+    def __init__(self, norm, tol: float, max_it: int, rate: float = 1.0, patient: bool = False):
+        self.norm, self.tol, self.max_it, self.rate = norm, tol, max_it, rate
+        self.patient = patient       # True: fail only after max_it (a damped start may grow)
+        self._previous = None
+
+    def check(self, k: int, dy) -> int:
+        """Verdict after the k-th update dy (k = 1, 2, ...)."""
+        size = self.norm(dy)
+        previous, self._previous = self._previous, size
+        if previous is not None:
+            self.rate = max(0.3 * self.rate, size / max(previous, 1e-300))
+        if min(1.0, self.rate) * size <= self.tol:
+            return self.CONVERGED
+        if k >= self.max_it or (not self.patient and previous is not None
+                                and size > 2.0 * previous):
+            return self.DIVERGED
+        return self.CONTINUE
 
 
 @dataclass
@@ -108,113 +189,167 @@ class AdaptiveStepper:
         if self.options.method not in METHODS:
             raise ValueError(f"unknown time integrator {self.options.method!r}; expected one of "
                              f"{', '.join(METHODS)}")
-        if self.state.dt == 0.0:
-            self.state.dt = min(self.options.dt_initial, self.options.dt_max)
-        if not self.state.history:
-            self.state.history = [(self.state.t, self.problem.state())]
-
-    def _allreduce_max(self, x: float) -> float:
-        comm = getattr(self.problem, "comm", None)
-        if comm is None or comm.size == 1:
-            return x
-        from mpi4py import MPI
-        return comm.allreduce(x, op=MPI.MAX)
-
-    def _scaled_max(self, e, u_old, u_new) -> float:
-        m = self.problem.magnitude
-        ratio = abs(e) / (self.options.rtol * np.maximum(m(u_old), m(u_new)))
+        st = self.state
+        if st.D is None:
+            u0 = self.problem.state()
+            st.h = min(self.options.dt_initial, self.options.dt_max)
+            st.D = np.zeros((MAX_ORDER + 3, u0.size))
+            st.D[0] = u0
+            st.D[1] = st.h * self.problem.rate()
+        self._alpha, self._error_const = self.options.coefficients()
         blocks = getattr(self.problem, "error_blocks", None)
-        if blocks is None:
-            return self._allreduce_max(float(np.max(ratio)) if ratio.size else 0.0)
-        # root mean square within each block (a field, or the stress), the worst block counts
-        local = np.array([[np.sum(ratio[b] ** 2), np.size(b)] for b in blocks()], dtype=float)
+        self._blocks = blocks() if blocks is not None else None
+        if self._blocks is not None:
+            n = self.state.D.shape[1]
+            self._block_sizes = np.array([max(len(range(n)[b]), 1) for b in self._blocks])
         comm = getattr(self.problem, "comm", None)
-        if comm is not None and comm.size > 1:
-            local = comm.allreduce(local)
-        return float(np.max(np.sqrt(local[:, 0] / np.maximum(local[:, 1], 1))))
+        self._comm = comm if comm is not None and comm.size > 1 else None
 
-    def _uses_bdf2(self) -> bool:
-        return self.options.method == "bdf2" and len(self.state.history) >= 2
+    # --- norms ---------------------------------------------------------------------------------
+    def _norm(self, e, scale) -> float:
+        """max |e_i|/scale_i, or with error blocks the worst block's root mean square
+        (collective)."""
+        ratio = e / scale
+        if self._blocks is None:
+            local = float(np.max(np.abs(ratio))) if ratio.size else 0.0
+            if self._comm is not None:
+                from mpi4py import MPI
+                return self._comm.allreduce(local, op=MPI.MAX)
+            return local
+        sums = [ratio[b] @ ratio[b] for b in self._blocks]
+        if self._comm is None:
+            return math.sqrt(max(x / n for x, n in zip(sums, self._block_sizes)))
+        local = np.concatenate([sums, self._block_sizes])
+        total = self._comm.allreduce(local)
+        k = len(sums)
+        return float(np.sqrt(np.max(total[:k] / np.maximum(total[k:], 1))))
 
-    def _step_formula(self, dt):
-        """(h, base) of the implicit solve for a step of length dt."""
-        hist = self.state.history
-        if not self._uses_bdf2():
-            return dt, None
-        (t1, u1), (t0, u0) = hist[-2], hist[-1]
-        w = dt / (t0 - t1)
-        a0 = (1 + 2 * w) / ((1 + w) * dt)
-        a1 = -(1 + w) / dt
-        a2 = w * w / ((1 + w) * dt)
-        return 1.0 / a0, -(a1 * u0 + a2 * u1) / a0
+    def _tolerance(self) -> float:
+        return self.options.newton_rtol if self.options.fixed else self.options.rtol
 
-    def error_norm(self, u_new, dt) -> float:
-        hist = self.state.history
-        t_n, u_n = hist[-1]
-        if self._uses_bdf2() and len(hist) >= 3:
-            ts = [t for t, _ in hist[-3:]]
-            us = [u for _, u in hist[-3:]]
-            t_new = t_n + dt
-            u_pred = _lagrange_extrapolate(ts, us, t_new)
-            # method error constant: BDF2 derivative formula applied to (t - t_new)^3/6
-            h, _ = self._step_formula(dt)
-            tm1 = ts[-2]
-            w = dt / (t_n - tm1)
-            a1, a2 = -(1 + w) / dt, w * w / ((1 + w) * dt)
-            c_method = abs(h * (a1 * (-dt) ** 3 + a2 * (tm1 - t_new) ** 3) / 6.0)
-            c_pred = abs((t_new - ts[2]) * (t_new - ts[1]) * (t_new - ts[0])) / 6.0
-            e = c_method / (c_method + c_pred) * (u_new - u_pred)
-        elif len(hist) >= 2:
-            (t_m, u_m) = hist[-2]
-            e = 0.5 * ((u_new - u_n) - dt * (u_n - u_m) / (t_n - t_m))
-        else:
-            e = np.zeros_like(u_new)   # first step: no history to estimate from
-        return self._scaled_max(e, u_n, u_new)
+    # --- one step ------------------------------------------------------------------------------
+    def _set_h(self, h_new: float):
+        st = self.state
+        change_D(st.D, st.order, h_new / st.h)
+        st.h = h_new
+        st.n_equal_steps = 0
+
+    def _solve(self, order: int, h: float, jacobian: str):
+        """Newton for the order-`order` step of size h from the differences D: from the
+        predictor with the kept or a fresh Jacobian, or ('every') as a last resort full Newton
+        from the accepted state with up to newton_max_it iterations."""
+        st, opt = self.state, self.options
+        D = st.D
+        u_pred = D[:order + 1].sum(axis=0)
+        psi = GAMMA[1:order + 1] @ D[1:order + 1] / self._alpha[order]
+        scale = self._tolerance() * self.problem.magnitude(u_pred)
+        patient = jacobian == "every"
+        test = NewtonTest(lambda dy: self._norm(dy, scale), opt.newton_tol,
+                          opt.newton_max_it if patient or opt.fixed else NEWTON_MAX_IT,
+                          rate=st.newton_rate if jacobian == "kept" else 1.0, patient=patient)
+        ok, its, reason = self.problem.try_step(st.t, h / self._alpha[order], base=u_pred - psi,
+                                                guess=None if patient else u_pred, newton=test,
+                                                jacobian=jacobian)
+        st.newton_its += its
+        st.newton_rate = test.rate
+        return ok, its, reason, u_pred
 
     def advance(self, t_stop: float) -> StepInfo:
         """Take one accepted step towards t_stop (never past it); return its StepInfo."""
         st, opt = self.state, self.options
+        landing_from = None          # the step size before it was cut to land on t_stop
+        order = st.order
+        ladder = ("fresh", "every") if opt.fixed else ("kept", "fresh", "every")
         while True:
             remaining = t_stop - st.t
-            dt = min(st.dt, remaining, opt.dt_max)
-            if remaining - dt < 1e-3 * dt:   # no sliver of a step just before t_stop
-                dt = remaining
-            if dt < opt.dt_min:
-                raise StepSizeError(f"step size {dt:.3g} s fell below dt_min = {opt.dt_min:.3g} s "
+            if st.h > opt.dt_max:
+                self._set_h(opt.dt_max)
+            if st.h >= remaining or remaining - st.h < 1e-3 * st.h:   # no sliver before t_stop
+                if landing_from is None:
+                    landing_from = st.h
+                self._set_h(remaining)
+            h = st.h
+            if h < opt.dt_min:
+                raise StepSizeError(f"step size {h:.3g} s fell below dt_min = {opt.dt_min:.3g} s "
                                     f"at t = {st.t:.6g} s")
-            h, base = self._step_formula(dt)
-            ok, its, reason = self.problem.try_step(st.t, h, base=base)
-            st.newton_its += its
+            for jacobian in ladder:      # a Newton failure: a fresher Jacobian, then full Newton
+                ok, its, reason, u_pred = self._solve(order, h, jacobian)
+                if ok or not reason.startswith("Newton"):
+                    break
             if not ok:
-                st.newton_failures += 1
                 st.rejected += 1
+                if reason.startswith("Newton"):
+                    st.newton_failures += 1
                 if opt.fixed:
-                    raise StepSizeError(f"fixed step dt = {dt:.3g} s failed at t = {st.t:.6g} s: {reason}")
-                st.dt = dt * opt.shrink_newton
-                if st.dt < opt.dt_min:
+                    raise StepSizeError(f"fixed step dt = {h:.3g} s failed at t = {st.t:.6g} s: "
+                                        f"{reason}")
+                if order > 1 and not reason.startswith("Newton"):
+                    order = 1            # unphysical result: backward Euler keeps chi > 0, a down
+                    continue
+                self._set_h(h * opt.shrink_newton)
+                landing_from = None
+                if st.h < opt.dt_min:
                     raise StepSizeError(f"step size fell below dt_min = {opt.dt_min:.3g} s at "
                                         f"t = {st.t:.6g} s; last failure: {reason}")
                 continue
             u_new = self.problem.trial_state()
-            factor = 1.0
-            if not opt.fixed:
-                err = self.error_norm(u_new, dt)
-                order = 3.0 if self._uses_bdf2() else 2.0
-                factor = opt.safety * err ** (-1.0 / order) if err > 0 else opt.growth_max
-                if err > 1.0:
-                    st.rejected += 1
-                    st.dt = dt * max(opt.shrink_min, factor)
-                    continue
-            self.problem.accept(dt)
-            landed = dt == remaining
-            st.t = t_stop if landed else st.t + dt
-            st.history = (st.history + [(st.t, u_new)])[-3:]
-            st.steps += 1
-            if not opt.fixed:
-                proposed = dt * min(opt.growth_max, max(opt.shrink_min, factor))
-                clipped = dt < st.dt   # shortened to land on t_stop: says little about st.dt
-                st.dt = st.dt if (clipped and factor >= 1.0) else proposed
-            return StepInfo(t=st.t, dt=dt, newton_its=its, milestone=t_stop if landed else None)
+            d = u_new - u_pred
+            safety = opt.safety * (2 * NEWTON_MAX_IT + 1) / (2 * NEWTON_MAX_IT + its)
+            scale = opt.rtol * np.maximum(self.problem.magnitude(st.D[0]),
+                                          self.problem.magnitude(u_new))
+            err = 0.0 if opt.fixed else self._norm(self._error_const[order] * d, scale)
+            if err > 1.0:
+                st.rejected += 1
+                self._set_h(h * max(opt.shrink_min, safety * err ** (-1.0 / (order + 1))))
+                landing_from = None
+                continue
+            break
+        self.problem.accept(h)
+        landed = h == remaining
+        st.t = t_stop if landed else st.t + h
+        st.steps += 1
+        self._update_differences(order, d)
+        if opt.fixed:
+            self._raise_order_fixed()
+        else:
+            self._choose_order_and_step(order, err, d, scale, safety)
+        if landed and landing_from is not None and landing_from > st.h:
+            self._set_h(min(landing_from, opt.growth_max * st.h))
+        return StepInfo(t=st.t, dt=h, newton_its=its, milestone=t_stop if landed else None)
+
+    def _update_differences(self, order: int, d):
+        """D after an accepted step of order `order` whose Newton correction was d."""
+        st = self.state
+        D = st.D
+        if order != st.order:        # a step retried at order 1
+            st.order, st.n_equal_steps = order, 0
+        D[order + 2] = d - D[order + 1]
+        D[order + 1] = d
+        for i in reversed(range(order + 1)):
+            D[i] += D[i + 1]
+        st.n_equal_steps += 1
+
+    def _raise_order_fixed(self):
+        st = self.state
+        if st.n_equal_steps >= st.order + 1 and st.order < self.options.max_order:
+            st.order += 1
+            st.n_equal_steps = 0
+
+    def _choose_order_and_step(self, order, err, d, scale, safety):
+        """After order + 1 equal steps: the order among order-1, order, order+1 and the step
+        that the error estimates of each allow (Shampine & Reichelt, Sec. 2.3)."""
+        st, opt = self.state, self.options
+        if st.n_equal_steps < order + 1:
+            return
+        D = st.D
+        err_m = self._norm(self._error_const[order - 1] * D[order], scale) if order > 1 else math.inf
+        err_p = self._norm(self._error_const[order + 1] * D[order + 2], scale) \
+            if order < opt.max_order else math.inf
+        with np.errstate(divide="ignore"):
+            factors = np.array([err_m, err, err_p]) ** (-1.0 / np.arange(order, order + 3))
+        st.order = order + int(np.argmax(factors)) - 1
+        factor = min(opt.growth_max, safety * float(np.max(factors)))
+        self._set_h(st.h * factor)
 
     def run(self, t_end: float, milestones=(), on_step=None):
         """Step to t_end, landing exactly on each milestone time; call on_step(StepInfo)."""

@@ -96,7 +96,7 @@ def test_show_prints_units_and_equations(cli):
 
 def test_solver_failure_names_where_and_why_and_leaves_no_output(cli, tmp_path):
     r = cli("run", "homogeneous-fast", "--out", "out", "--quiet",
-            "--set", "newton_max_it=1", "--set", "dt_min=1e-6")
+            "--set", "fixed_dt=true", "--set", "dt_initial_strain=1e-2", "--set", "newton_max_it=1")
     assert r.returncode == 3
     assert "time integration failed at strain" in r.stderr and "Newton did not converge" in r.stderr
     assert not (tmp_path / "out").exists() and not (tmp_path / ".out.partial").exists()

@@ -27,9 +27,15 @@ def run(scn):
     return series, prob.profile(), prob
 
 
+# The x-independence comparison uses fixed steps with Newton converged to 1e-10: adaptive runs
+# take the same steps only while every accept/reject and every simplified-Newton stopping
+# decision falls the same way, which round-off differences between the two meshes can change.
+FIXED = dict(fixed_dt=True, integrator="bdf2", dt_initial_strain=2.5e-4)
+
+
 @pytest.fixture(scope="module")
 def band():
-    return run(coarse())
+    return run(coarse(**FIXED))
 
 
 def assert_series_close(a, b, rtol):
@@ -51,7 +57,7 @@ def assert_profiles_close(a, b, rtol):
 def test_x_independent_layer_reproduces_the_band(band, cell_type, rtol):
     s1, p1, _ = band
     assert s1["stress"].max() > 15e6 and s1["a_center"][-1] < 0.5 * s1["a_center"][0]
-    s2, p2, prob = run(coarse("layer", W=0.1, nx=2, cell_type=cell_type))
+    s2, p2, prob = run(coarse("layer", W=0.1, nx=2, cell_type=cell_type, **FIXED))
     assert_series_close(s1, s2, rtol)
     assert_profiles_close(p1, p2, rtol)
     # and the 2-D nodal state itself is x-independent

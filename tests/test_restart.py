@@ -14,7 +14,7 @@ from fem_gouge.output import read_series
 from conftest import FEM_GOUGE
 
 CASE = ["disorder-limited", "--set", "end_strain=0.3", "--set", "h_min=0.01", "--set", "h_max=0.05",
-        "--set", "output_every=20", "--quiet"]
+        "--set", "output_every=20", "--set", "rtol=5e-5", "--quiet"]
 
 
 def _start(tmp_path, out, *extra):
@@ -41,6 +41,10 @@ def uninterrupted(tmp_path_factory):
     return tmp / "full"
 
 
+def _rows(run_dir) -> int:
+    return len(read_series(run_dir / "series.csv")["time"])
+
+
 def _assert_same_run(a, b):
     sa, sb = read_series(a / "series.csv"), read_series(b / "series.csv")
     assert list(sa) == list(sb) and len(sa["time"]) == len(sb["time"])
@@ -57,8 +61,9 @@ def _assert_same_run(a, b):
 
 
 def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, uninterrupted):
+    third = _rows(uninterrupted) // 3
     proc = _start(tmp_path, "run")
-    _wait_for_rows(tmp_path / ".run.partial" / "series.csv", 400, proc)
+    _wait_for_rows(tmp_path / ".run.partial" / "series.csv", third, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130
@@ -66,7 +71,7 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, uninterru
     out = tmp_path / "run"
     assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
     rows = read_series(out / "series.csv")                 # valid CSV up to the last step
-    assert 400 < len(rows["time"]) < len(read_series(uninterrupted / "series.csv")["time"])
+    assert third < len(rows["time"]) < _rows(uninterrupted)
     reader = meshio.xdmf.TimeSeriesReader(str(out / "fields.xdmf"))
     reader.read_points_cells()
     assert reader.num_steps >= 2 and reader.read_data(reader.num_steps - 1)[1]["a"].size > 0
@@ -80,13 +85,14 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, uninterru
 
 
 def test_killed_run_resumes_from_its_last_periodic_checkpoint(tmp_path, uninterrupted):
-    proc = _start(tmp_path, "run", "--checkpoint-every", "100")
+    every = _rows(uninterrupted) // 8
+    proc = _start(tmp_path, "run", "--checkpoint-every", str(every))
     stage = tmp_path / ".run.partial"
-    _wait_for_rows(stage / "series.csv", 450, proc)
+    _wait_for_rows(stage / "series.csv", _rows(uninterrupted) // 3, proc)
     proc.kill()                                            # no chance to clean up
     proc.wait()
     meta = json.loads((stage / "checkpoint" / "meta.json").read_text())
-    assert meta["series_rows"] % 100 == 1                  # the initial row + N x 100 steps
+    assert meta["series_rows"] % every == 1                # the initial row + N x every steps
     r = subprocess.run([str(FEM_GOUGE), "resume", ".run.partial", "--quiet"], cwd=tmp_path,
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
