@@ -138,6 +138,7 @@ class BorderedSolver:
         self.x = PETSc.Vec().createMPI((self.n_loc, self.N), comm=self.comm)
         self.r = self.x.duplicate()
         self._build_matrix()
+        self._global_col_scale = np.tile(comp_scale, self.N_f // self.bs)   # of the s row
         self._jacobian_mode = "every"        # 'every' iteration, 'fresh' at the first, 'kept'
         self._newton = None
         self._K = np.zeros_like(self._vals)  # the kept rate Jacobian K (CSR values of M)
@@ -251,11 +252,12 @@ class BorderedSolver:
             mean = self._mean()
             k = self.forms.ds_rate_dmean(mean) / self.forms.volume
             row_local = -k * self.b_G_du.array_r[:self.n_f]
-            gathered = self.comm.gather(row_local, root=self.owner)
+            gathered = [row_local] if self.size == 1 else self.comm.gather(row_local,
+                                                                            root=self.owner)
             G_ds = self._sum(_compat.assemble_scalar_local(self.G_ds_c))
             if self.n_s:
                 row = np.concatenate(gathered)
-                col_scale = np.tile(self.comp_scale, self.N_f // self.bs)
+                col_scale = self._global_col_scale
                 J_ss = 1.0 / dt - k * G_ds
                 srow = np.concatenate([row * col_scale, [J_ss * sc]]) * dt / sc
                 vals[len(vals) - self.N:] = srow
