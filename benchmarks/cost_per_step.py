@@ -32,7 +32,7 @@ DT_STRAIN = 1e-3
 def measure(n_cells: int, repeats: int) -> dict:
     h = 2.0 / n_cells
     scn = scenario.load("disorder-limited").with_options(
-        h_min=h, h_max=h, fixed_dt=True, dt_initial_strain=DT_STRAIN,
+        h_min=h, h_max=h, fixed_dt=True, integrator="bdf2", dt_initial_strain=DT_STRAIN,
         end_strain=STEPS * DT_STRAIN, profiles=(), output_strains=(), plots=False)
     runner.build_problem(scn)                            # warm-up (JIT cache, gmsh)
     setups, solves = [], []

@@ -6,8 +6,9 @@
 For the disorder-limited and the diffusion-limited band (with breakage, kappa0 = 0.1, to strain
 0.5) it runs
 
-* fem_gouge (runner.simulate) over a ladder of meshes (h_min, h_max) and time tolerances rtol,
-  with the variable-step BDF2 and with backward Euler;
+* fem_gouge (runner.simulate) over a ladder of meshes (h_min, h_max) and time tolerances rtol
+  with the default integrator (variable-order NDF), and on the default mesh with the other
+  integrators (variable-order BDF, BDF orders 1-2, backward Euler: OTHER_INTEGRATORS);
 * the scenarios' defaults as they stand in fem_gouge/scenarios/*.toml ("default" rows);
 * the FV reference (fem_gouge.reference, SciPy BDF) over its own ladder of n_cells and rtol;
 * the "truth": the FV reference at TRUTH = (n_cells, rtol), whose own error is estimated from
@@ -61,14 +62,18 @@ WIDTH_STRAIN = 0.3
 ACCURACY = {"err_s": 1e-3, "err_a@0.3": 1e-2}   # the accuracy the default must reach
 
 MESHES = [(3.2e-2, 0.32), (1.6e-2, 0.16), (8e-3, 8e-2), (2e-3, 2e-2)]
-RTOLS = (1e-4, 3e-5, 1e-5, 1e-6)
-EULER = [((1.6e-2, 0.16), 1e-4), ((1.6e-2, 0.16), 3e-5), ((1.6e-2, 0.16), 1e-5)]
-REF_LADDER = [(n, rt) for n in (25, 50, 100, 200, 400) for rt in (1e-4, 1e-5, 1e-6, 1e-8)]
+RTOLS = (5e-4, 2e-4, 1e-4, 3e-5, 1e-5)
+OTHER_INTEGRATORS = [("bdf", (1.6e-2, 0.16), rt) for rt in (2e-4, 1e-4)] \
+    + [("bdf2", (1.6e-2, 0.16), rt) for rt in (1e-4, 3e-5, 1e-5)] \
+    + [("euler", (1.6e-2, 0.16), rt) for rt in (1e-4, 3e-5)]
+REF_LADDER = [(n, rt) for n in (25, 50, 100, 200, 400)
+              for rt in (1e-4, 1e-5, 3e-6, 1e-6, 3e-7, 1e-8)]
 TRUTH = (1601, 1e-10)
 TRUTH_CHECK = [(401, 1e-10), (801, 1e-10), (1601, 1e-9)]
 RICHARDSON = dict(mesh=(1.6e-2, 0.16), dt_strain=(2e-4, 1e-4, 5e-5))
 
-QUICK = dict(MESHES=[(1.6e-2, 0.16), (2e-3, 2e-2)], RTOLS=(1e-4, 3e-5), EULER=[((1.6e-2, 0.16), 1e-5)],
+QUICK = dict(MESHES=[(1.6e-2, 0.16), (2e-3, 2e-2)], RTOLS=(2e-4, 3e-5),
+             OTHER_INTEGRATORS=[("bdf2", (1.6e-2, 0.16), 3e-5)],
              REF_LADDER=[(50, 1e-5), (200, 1e-6)], TRUTH=(801, 1e-9), TRUTH_CHECK=[(401, 1e-9)],
              RICHARDSON=dict(mesh=(1.6e-2, 0.16), dt_strain=(1e-3, 5e-4, 2.5e-4)))
 
@@ -199,7 +204,7 @@ def richardson_fem(name, truth, log) -> dict:
     runs = []
     for d in RICHARDSON["dt_strain"]:
         scn = base_scenario(name, h_min=h_min, h_max=h_max, fixed_dt=True,
-                            dt_initial_strain=d, rtol=1e-6)
+                            dt_initial_strain=d, rtol=1e-6, integrator="bdf2")
         try:
             runs.append(run_fem(scn, truth, repeats=1))
         except runner.SolverError as exc:
@@ -265,11 +270,11 @@ def study(names, repeats, log) -> dict:
             for rt in RTOLS:
                 rows.append(run_fem(base_scenario(name, h_min=h_min, h_max=h_max, rtol=rt),
                                     truth, repeats))
-                log(f"  bdf2 {_fmt(rows[-1])}")
-        for (h_min, h_max), rt in EULER:
+                log(f"  {rows[-1]['integrator']} {_fmt(rows[-1])}")
+        for integrator, (h_min, h_max), rt in OTHER_INTEGRATORS:
             rows.append(run_fem(base_scenario(name, h_min=h_min, h_max=h_max, rtol=rt,
-                                              integrator="euler"), truth, repeats))
-            log(f"  euler {_fmt(rows[-1])}")
+                                              integrator=integrator), truth, repeats))
+            log(f"  {integrator} {_fmt(rows[-1])}")
         for n, rt in REF_LADDER:
             rows.append(run_fv(scn0, n, rt, truth, repeats))
             log(f"  fv n={n} rtol={rt:g}: {rows[-1].get('solve_s', 0):.2f} s "
@@ -379,7 +384,8 @@ def plot(result: dict, path: Path):
                 y = [max(r[key], 1e-16) for r in rs]
                 style = dict(marker="s", ls="--") if label.startswith("FV") else \
                     dict(marker="*", ms=14, ls="none", color="k") if "default" in label else \
-                    dict(marker="o" if "bdf2" in label else "^", ls="-")
+                    dict(marker={"ndf": "o", "bdf": "D", "bdf2": "v"}.get(rs[0].get("integrator"), "^"),
+                         ls="-")
                 ax.loglog(x, y, label=label, **style)
             ax.axhline(ACCURACY.get(key, 1e-2), color="gray", lw=0.8, ls=":")
             ax.set_xlabel("wall time of the solve (s), median")
