@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import ufl
-from dolfinx import fem, io
+from dolfinx import cpp as _cpp, fem, io
 from dolfinx.fem import petsc as fem_petsc
 from petsc4py import PETSc
 
@@ -164,8 +164,10 @@ def gauss_measure(mesh, degree: int):
 
 
 def assemble_scalar_local(M) -> float:
-    """Rank-local value of a compiled functional; callers must allreduce."""
-    return float(fem.assemble_scalar(M))
+    """Rank-local value of a compiled functional; callers must allreduce.  (The C++ assembler
+    directly: the Python wrapper costs as much as assembling a 1-D band.)"""
+    return float(_cpp.fem.assemble_scalar(M, _cpp.fem.pack_constants(M),
+                                          _cpp.fem.pack_coefficients(M)))
 
 
 def create_vector(L) -> PETSc.Vec:
@@ -176,9 +178,12 @@ def create_vector(L) -> PETSc.Vec:
 def assemble_vector_into(b: PETSc.Vec, L):
     """b <- assembled L, owned entries complete (ghost contributions added to their owners)."""
     with b.localForm() as b_local:
-        b_local.set(0.0)
-    fem_petsc.assemble_vector(b, L)
-    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        array = b_local.array_w
+        array.fill(0.0)
+        _cpp.fem.assemble_vector(array, L, _cpp.fem.pack_constants(L),
+                                 _cpp.fem.pack_coefficients(L))
+    if b.comm.size > 1:
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
 
 
 def create_matrix(a) -> PETSc.Mat:
