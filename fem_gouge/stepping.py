@@ -154,8 +154,9 @@ class NewtonTest:
     """Convergence test of one step's Newton iteration, CVODE's (Hindmarsh et al., ACM TOMS 31,
     2005, Sec. 2.1): with |dy_k| the norm of the k-th update and the convergence rate
     rate = max(0.3 rate, |dy_k| / |dy_{k-1}|) carried over from step to step (1 after a fresh
-    Jacobian), converged when min(1, rate) |dy_k| <= tol, failed when |dy_k| > 2 |dy_{k-1}| or
-    after max_it updates.  So a step whose first update is already small (a good predictor, a
+    Jacobian), converged when min(1, rate) |dy_k| <= tol, failed when |dy_k| > 2 |dy_{k-1}|,
+    when even the remaining iterations at this rate would not get below tol (SciPy's test: the
+    stepper then tries a fresh Jacobian at once), or after max_it updates.  So a step whose first update is already small (a good predictor, a
     good Jacobian) takes one iteration.  norm: dy (local entries) -> float, collective."""
 
     CONTINUE, CONVERGED, DIVERGED = 0, 1, -1
@@ -173,8 +174,11 @@ class NewtonTest:
             self.rate = max(0.3 * self.rate, size / max(previous, 1e-300))
         if min(1.0, self.rate) * size <= self.tol:
             return self.CONVERGED
-        if k >= self.max_it or (not self.patient and previous is not None
-                                and size > 2.0 * previous):
+        if k >= self.max_it:
+            return self.DIVERGED
+        if not self.patient and previous is not None and (
+                size > 2.0 * previous
+                or (self.rate < 1 and self.rate ** (self.max_it - k) * size > self.tol)):
             return self.DIVERGED
         return self.CONTINUE
 
