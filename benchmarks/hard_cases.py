@@ -4,6 +4,7 @@ D0.
 
     .venv/bin/python benchmarks/hard_cases.py            # ~10 min on 2 cores
     .venv/bin/python benchmarks/hard_cases.py --quick    # the mesh study only on two meshes
+    .venv/bin/python benchmarks/hard_cases.py --tables   # the tables of benchmarks/README.md
 
 Each case either completes with chi > 0, 0 < a <= a0, a non-increasing at every node (to
 round-off), finite fields and the first law closed, or stops with runner.SolverError naming
@@ -76,11 +77,47 @@ def _values_at(scn) -> dict:
                 **{f"{c}@0.3": float(series[c][i]) for c in ("a_center", "band_width")})
 
 
+def _outcome(r: dict) -> str:
+    if r["status"] != "complete":
+        return f"{r['status']} at strain {r['end_strain']:.3g}: {r['message']}"
+    f = r["final"]
+    return (f"complete to {r['end_strain']:g}, {r['steps']} steps ({r['rejected']} rej.), peak "
+            f"{r['peak_stress'] / 1e6:.2f} MPa, a(0) {f['a_center'] * 1e6:.2f} um; "
+            + (f"violations: {r['violations'][:2]}" if r["violations"] else "no violations"))
+
+
+def markdown_tables(entry: dict) -> str:
+    """The hard-case and mesh-dependence tables of benchmarks/README.md."""
+    names = list(entry["cases"])
+    lines = ["| case | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    by_case = {}
+    for name in names:
+        for r in entry["cases"][name]:
+            by_case.setdefault(r["case"], {})[name] = _outcome(r)
+    for case, cols in by_case.items():
+        lines.append(f"| {case} | " + " | ".join(cols.get(n, "") for n in names) + " |")
+    lines += ["", "| scenario | case | cells | peak stress | a(0) at 0.3 | band width at 0.3 (m) | "
+              "rel. diff. of width to finest |", "|---|---|---|---|---|---|---|"]
+    for name, cases in entry["mesh_dependence"].items():
+        for case, rows in cases.items():
+            for r in rows:
+                lines.append(f"| {name} | {case} | {r['cells']} | {r['peak_stress'] / 1e6:.4f} MPa | "
+                             f"{r['a_center@0.3'] * 1e6:.3f} um | {r['band_width@0.3']:.4f} | "
+                             f"{r['rel_diff_band_width@0.3']:.1e} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--tables", action="store_true",
+                    help="print the markdown tables of the stored results and exit")
     args = ap.parse_args(argv)
+    if args.tables:
+        import json
+        print(markdown_tables(json.loads(args.out.read_text())["hard_cases"]))
+        return 0
     log = lambda msg: print(msg, flush=True)
     entry = {"cases": {}, "mesh_dependence": {}}
     meshes = MESHES[1:3] if args.quick else MESHES
