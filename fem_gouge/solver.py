@@ -43,8 +43,11 @@ uses).  In the scaled unknowns the step Jacobian is exactly I - h K, K the Jacob
 (the lumped time term is the identity), so K is kept from the last fresh evaluation and the matrix
 for a new h is rebuilt from it without any assembly; the factorisation is redone only when h
 changes (PETSc's PCSetUp skips it when the matrix is unchanged).  The iteration stops when the
-stepper's NewtonTest says so (SNES convergence test), on the update dy.  Without a NewtonTest
-(`solve()`) it is plain Newton to rtol/atol with a fresh Jacobian at every iteration.
+stepper's NewtonTest says so, on the update dy: the test runs in the line-search pre-check, where
+the update is known before it is applied, and the SNES convergence test reports its verdict; after
+an update that passed, the residual at the new iterate (which SNES evaluates but never uses once
+converged) is not assembled, so a step of k iterations costs k residuals, not k + 1.  Without a
+NewtonTest (`solve()`) it is plain Newton to rtol/atol with a fresh Jacobian at every iteration.
 
 Line search: 'basic' (the full Newton step) after a positivity pre-check that halves the
 step until chi > 0 and a > 0 at every node (as fem_gouge.point does).  Backtracking ('bt', kept
@@ -140,7 +143,7 @@ class BorderedSolver:
         self._build_matrix()
         self._global_col_scale = np.tile(comp_scale, self.N_f // self.bs)   # of the s row
         self._jacobian_mode = "every"        # 'every' iteration, 'fresh' at the first, 'kept'
-        self._newton = None
+        self._newton, self._newton_it, self._verdict = None, 0, None
         self._K = np.zeros_like(self._vals)  # the kept rate Jacobian K (CSR values of M)
         self._K_h, self._K_valid = None, False
         self.snes = self._make_snes()
@@ -223,6 +226,10 @@ class BorderedSolver:
         ok = self.unpack(x)
         if not ok:
             r.set(np.inf)
+            return
+        if self._newton is not None and self._verdict == self._newton.CONVERGED:
+            # the update just applied passed the NewtonTest:
+            r.set(0.0)       # SNES stops now and never reads this residual
             return
         _compat.assemble_vector_into(self.b_F, self.F_c)
         dt = _compat.constant_value(self.forms.dt)
@@ -361,6 +368,9 @@ class BorderedSolver:
         if lam < 1.0:
             y.scale(lam)
         self.damped_steps += lam < 1.0
+        if self._newton is not None:        # the NewtonTest, on the update about to be applied
+            self._newton_it += 1
+            self._verdict = self._newton.check(self._newton_it, y.array_r * self.x_scale)
 
     # --- one step ------------------------------------------------------------------------------
     def solve(self, newton=None, jacobian: str = "every"):
@@ -372,7 +382,7 @@ class BorderedSolver:
         if jacobian not in ("kept", "fresh", "every"):
             raise ValueError(f"jacobian = {jacobian!r}: expected 'kept', 'fresh' or 'every'")
         self.x.array[:] = self.pack()
-        self._newton = newton
+        self._newton, self._newton_it, self._verdict = newton, 0, None
         if newton is None:
             self.snes.setConvergenceTest("default")
             self.snes.setTolerances(max_it=self.options.max_it)
@@ -405,10 +415,10 @@ class BorderedSolver:
             return PETSc.SNES.ConvergedReason.DIVERGED_FNORM_NAN
         if it == 0:
             return PETSc.SNES.ConvergedReason.ITERATING
-        verdict = self._newton.check(it, snes.getSolutionUpdate().array_r * self.x_scale)
-        if verdict > 0:
+        verdict = self._verdict              # decided in the pre-check on this iteration's update
+        if verdict == self._newton.CONVERGED:
             return PETSc.SNES.ConvergedReason.CONVERGED_SNORM_RELATIVE
-        if verdict < 0:
+        if verdict == self._newton.DIVERGED:
             return PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT
         return PETSc.SNES.ConvergedReason.ITERATING
 
