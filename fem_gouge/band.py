@@ -80,6 +80,7 @@ class BandProblem:
         self.t = 0.0
         self._trial = None                   # (t_new, dt) of the last successful try_step
         self.energy = EnergyBudget()
+        self._s_floor = S_MAGNITUDE_FLOOR * self.P.s0
 
         # output: scalar P1 functions; the vertex rule makes every field a nodal law of the
         # nodal unknowns, so they are set from the state without interpolation
@@ -116,10 +117,11 @@ class BandProblem:
     def magnitude(self, u: np.ndarray) -> np.ndarray:
         """Error scale per entry: chi^2 for chi (gdot_pl ~ exp(-1/chi): the error in 1/chi), |a|,
         and |s| with a floor of 1e-3 s0 -- as fem_gouge.point.PointProblem."""
-        m = np.abs(np.asarray(u, dtype=float)).copy()
-        m[:self.n_f:self.bs] = m[:self.n_f:self.bs] ** 2
-        if self.owns_s:
-            m[self.n_f] = max(m[self.n_f], S_MAGNITUDE_FLOOR * self.P.s0)
+        m = np.abs(u)
+        chi = m[:self.n_f:self.bs]
+        chi *= chi
+        if self.owns_s and m[self.n_f] < self._s_floor:
+            m[self.n_f] = self._s_floor
         return m
 
     def error_blocks(self) -> list:

@@ -87,7 +87,8 @@ class BandForms:
     Attributes used by the solver and the problems: V, u (the new state), u_n (the base of the
     step; Functions on V), s, s_n, dt (Constants: new stress, its base, h), chi, a (UFL, at the new state), F, J (field residual and Jacobian), and
     when evolve_s: F_ds (dR_fields/ds, linear), G (int gdot_pl dx_v), G_du (linear), G_ds
-    (functional), volume (int 1 dx_v, allreduced).
+    (functional); lumped_mass (int v_i dx_v per owned row of V), volume (int 1 dx_v,
+    allreduced).
     """
 
     def __init__(self, P: Params, mesh, gdot: float, *, evolve_a: bool | None = None,
@@ -149,11 +150,14 @@ class BandForms:
             self.G_du = ufl.derivative(self.G, self.u, v)
             self.G_ds = ufl.diff(g, S) * self.dx_v
 
-        self.mass = sum(v[i] for i in range(len(self.components))) * self.dx_v \
-            if self.evolve_a else v * self.dx_v
-        one = _compat.constant(mesh, 1.0)
-        self.volume = self.comm.allreduce(
-            _compat.assemble_scalar_local(_compat.form(one * self.dx_v)), op=MPI.SUM)
+        # lumped mass int v_i dx_v of each owned field row, and |Omega| from it
+        mass = _compat.form(sum(v[i] for i in range(len(self.components))) * self.dx_v
+                            if self.evolve_a else v * self.dx_v)
+        b = _compat.create_vector(mass)
+        _compat.assemble_vector_into(b, mass)
+        bs = len(self.components)
+        self.lumped_mass = b.array_r[:_compat.owned_nodes(self.V) * bs].copy()
+        self.volume = self.comm.allreduce(float(self.lumped_mass[0::bs].sum()), op=MPI.SUM)
 
     # --- the stress equation (a scalar; pieces assembled by the solver) -----------------------
     def s_residual(self, mean_gdot_pl: float, s: float) -> float:

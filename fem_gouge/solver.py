@@ -123,10 +123,7 @@ class BorderedSolver:
             self.G_ds_c = _compat.form(fm.G_ds)
             self.b_F_ds = _compat.create_vector(self.F_ds_c)
             self.b_G_du = _compat.create_vector(self.G_du_c)
-        mass_c = _compat.form(fm.mass)
-        b = _compat.create_vector(mass_c)
-        _compat.assemble_vector_into(b, mass_c)
-        self.w = b.array_r[:self.n_f].copy()            # lumped mass per owned field row
+        self.w = fm.lumped_mass                          # lumped mass per owned field row
 
         # dimensionless scaling
         sc = fm.scales
