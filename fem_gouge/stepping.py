@@ -46,7 +46,9 @@ full Newton from the accepted state, then the step is halved.  A result the prob
 is retried at order 1, where backward Euler keeps chi > 0 and a non-increasing.
 
 With fixed steps (no error control) the order rises from 1 to the method's highest one after
-k + 1 steps at each order, and Newton converges to newton_rtol.
+k + 1 steps at each order, and Newton converges to newton_rtol; the low-order start then limits
+the global order to 2 unless the solution is polynomial there (as in the elastic loading), so
+fixed steps serve 'euler' and 'bdf2' (order and Richardson studies).
 
 Why not PETSc TS, which has BDF and adaptivity: the same controller drives the 0-D problem (three
 numbers, no PETSc objects), it lands exactly on the output strains, and its whole state is a few
