@@ -137,11 +137,10 @@ class BandProblem:
             _compat.values(function)[:] = self._u_acc
             _compat.set_constant(constant, self._s_acc)
             return
-        vec = np.asarray(vec, dtype=float)
         _compat.values(function)[:self.n_f] = vec[:self.n_f]
-        _compat.scatter_forward(function)
         s = vec[self.n_f] if self.owns_s else None
         if self.comm.size > 1:
+            _compat.scatter_forward(function)
             s = self.comm.bcast(s, root=self.solver.owner)
         _compat.set_constant(constant, s)
 
@@ -209,18 +208,17 @@ class BandProblem:
             raise RuntimeError("accept() without a successful try_step()")
         fm = self.forms
         h = _compat.constant_value(fm.dt)
-        u, base = _compat.values(fm.u), _compat.values(fm.u_n)
-        chi, a = self._nodal(u)
-        chi_b, a_b = self._nodal(base)
-        adot = (a - a_b) / h if fm.evolve_a else 0.0
-        rates = local_rates(self.P, _compat.constant_value(fm.s), chi, a,
-                                   (chi - chi_b) / h, adot)
-        self.energy.add(dt, dict(zip(rates, self._domain_means(list(rates.values())))))
         self._u_acc = _compat.values(fm.u).copy()
         self._s_acc = _compat.constant_value(fm.s)
         self._update_fields()
-        ps = _compat.values(self.fields["plastic_strain"])
-        ps += dt * _compat.values(self.fields["gdot_pl"])
+        n, f = self._n_q, self.fields
+        chi, a, g = (_compat.values(f[k])[:n] for k in ("chi", "a", "gdot_pl"))
+        chi_b, a_b = self._nodal(_compat.values(fm.u_n))
+        adot = (a - a_b) / h if fm.evolve_a else 0.0
+        rates = local_rates(self.P, self._s_acc, chi, a, (chi - chi_b) / h, adot, gdot_pl=g)
+        self.energy.add(dt, dict(zip(rates, self._domain_means(list(rates.values())))))
+        ps = _compat.values(f["plastic_strain"])
+        ps += dt * _compat.values(f["gdot_pl"])
         self.t += dt
         self._trial = None
 
@@ -258,8 +256,8 @@ class BandProblem:
         return list(local / self.forms.volume)
 
     def _update_fields(self):
-        """chi, a, gdot_pl, Lambda at the nodes of Q from the accepted state (eq:D_pl,
-        eq:Lambda_eq)."""
+        """chi, a, gdot_pl at the nodes of Q from the accepted state (eq:D_pl); Lambda, which
+        only the output needs, in output_fields."""
         u, f = self._u_acc, self.fields
         chi = u[self._chi_index]
         _compat.values(f["chi"])[:] = chi
@@ -267,7 +265,12 @@ class BandProblem:
             _compat.values(f["a"])[:] = u[self._chi_index + 1]
         a = _compat.values(f["a"])
         _compat.values(f["gdot_pl"])[:] = laws.gdot_pl(self.P, self._s_acc, chi, a)
-        _compat.values(f["Lambda"])[:] = laws.Lambda(self.P, chi)
+
+    def output_fields(self) -> dict:
+        """The fields of OUTPUT_FIELDS, Lambda = 2 exp(-1/chi) (eq:Lambda_eq) brought up to date."""
+        f = self.fields
+        _compat.values(f["Lambda"])[:] = laws.Lambda(self.P, _compat.values(f["chi"]))
+        return f
 
     @property
     def stress(self) -> float:
@@ -307,6 +310,7 @@ class BandProblem:
 
     def profile(self) -> dict:
         """y, chi, a, gdot_pl (and plastic_strain, Lambda) at the nodes, sorted by y (every rank)."""
+        self.output_fields()
         return self._gathered(("chi", "a", "gdot_pl", "plastic_strain", "Lambda"))
 
     def field_writer(self, path):
@@ -351,8 +355,9 @@ class FieldWriter:
     def write(self, t: float):
         if self._closed:
             self._open()
+        fields = self.problem.output_fields()
         for name in OUTPUT_FIELDS:
-            self._xdmf.write_function(self.problem.fields[name], t)
+            self._xdmf.write_function(fields[name], t)
 
     def sync(self):
         """Close the current file so that everything written so far survives a hard kill; the
