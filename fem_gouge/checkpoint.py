@@ -13,8 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .params import ParameterError
 from .stepping import StepperState
 
+FORMAT = 2   # 2: the NDF/BDF difference array and the kept Jacobian (1: BDF2 history)
 STEPPER_COUNTERS = ("steps", "rejected", "newton_failures", "newton_its")
 STEPPER_FLOATS = ("t", "h", "newton_rate")
 
@@ -53,7 +55,8 @@ def save(directory: Path, comm, stepper, problem, meta: dict):
     os.replace(tmp, directory / f"rank{rank}.npz")
     if rank == 0:
         with open(directory / "meta.tmp.json", "w") as f:
-            json.dump({**meta, "ranks": size, "t": stepper.state.t}, f, indent=2)
+            json.dump({**meta, "format": FORMAT, "ranks": size, "t": stepper.state.t}, f,
+                      indent=2)
         os.replace(directory / "meta.tmp.json", directory / "meta.json")
     if comm is not None:
         comm.barrier()
@@ -63,7 +66,12 @@ def read_meta(directory: Path) -> dict:
     path = Path(directory) / "meta.json"
     if not path.exists():
         raise FileNotFoundError(path)
-    return json.loads(path.read_text())
+    meta = json.loads(path.read_text())
+    if meta.get("format", 1) != FORMAT:
+        raise ParameterError(f"{path} was written by another version of fem_gouge (checkpoint "
+                             f"format {meta.get('format', 1)}, this one reads {FORMAT}); run "
+                             "the scenario again")
+    return meta
 
 
 def restore(directory: Path, comm, stepper, problem):

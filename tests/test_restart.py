@@ -103,3 +103,12 @@ def test_killed_run_resumes_from_its_last_periodic_checkpoint(tmp_path, uninterr
 def test_resume_without_checkpoint_is_a_clear_error(cli, tmp_path, uninterrupted):
     r = cli("resume", uninterrupted)
     assert r.returncode == 2 and "no checkpoint" in r.stderr
+
+
+def test_checkpoint_of_another_version_is_a_clear_error(cli, tmp_path):
+    """A checkpoint without the current format number (session 1 wrote BDF2 histories) is
+    refused with a message, not a KeyError."""
+    (tmp_path / "old" / "checkpoint").mkdir(parents=True)
+    (tmp_path / "old" / "checkpoint" / "meta.json").write_text(json.dumps({"ranks": 1, "t": 1.0}))
+    r = cli("resume", "old")
+    assert r.returncode == 2 and "checkpoint format 1" in r.stderr
