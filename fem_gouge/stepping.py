@@ -69,8 +69,8 @@ class StepSizeError(RuntimeError):
 
 MAX_ORDER = 5
 GAMMA = np.concatenate([[0.0], np.cumsum(1.0 / np.arange(1, MAX_ORDER + 1))])
-# Klopfenstein-Shampine NDF coefficients (Shampine & Reichelt, Table 2.1) for orders 2-4; order 1
-# keeps kappa = 0 (backward Euler: chi > 0 and a non-increasing) and order 5 is the BDF
+# Klopfenstein-Shampine NDF coefficients (Shampine & Reichelt 1997; ode15s, SciPy) for orders 2-4;
+# order 1 keeps kappa = 0 (backward Euler: chi > 0 and a non-increasing), order 5 is the BDF
 KAPPA_NDF = np.array([0.0, 0.0, -1.0 / 9.0, -0.0823, -0.0415, 0.0, 0.0])
 METHODS = {"ndf": (5, KAPPA_NDF), "bdf": (5, np.zeros(7)), "bdf2": (2, np.zeros(7)),
            "euler": (1, np.zeros(7))}    # method -> (highest order, kappa per order)
@@ -137,7 +137,7 @@ class StepInfo:
 
 
 def _rescale_matrix(order: int, factor: float) -> np.ndarray:
-    """R of Shampine & Reichelt (2.1): D_new = (R U)^T D for a step size change by `factor`."""
+    """Shampine & Reichelt's R: D_new = (R U)^T D for a step size change by `factor`, U = R(1)."""
     i = np.arange(1, order + 1)[:, None]
     j = np.arange(1, order + 1)
     M = np.zeros((order + 1, order + 1))
@@ -318,7 +318,7 @@ class AdaptiveStepper:
         if opt.fixed:
             self._raise_order_fixed()
         else:
-            self._choose_order_and_step(order, err, d, scale, safety)
+            self._choose_order_and_step(order, err, scale, safety)
         if landed and landing_from is not None and landing_from > st.h:
             self._set_h(min(landing_from, opt.growth_max * st.h))
         return StepInfo(t=st.t, dt=h, newton_its=its, milestone=t_stop if landed else None)
@@ -341,9 +341,9 @@ class AdaptiveStepper:
             st.order += 1
             st.n_equal_steps = 0
 
-    def _choose_order_and_step(self, order, err, d, scale, safety):
+    def _choose_order_and_step(self, order, err, scale, safety):
         """After order + 1 equal steps: the order among order-1, order, order+1 and the step
-        that the error estimates of each allow (Shampine & Reichelt, Sec. 2.3)."""
+        that the error estimates of each allow (Shampine & Reichelt; SciPy's BDF)."""
         st, opt = self.state, self.options
         if st.n_equal_steps < order + 1:
             return
