@@ -10,7 +10,7 @@ Writes into results/demos/layer_2d/
     stress_strain.png, ...        the run's matplotlib plots
     layer_strain_<e>.png          pyvista renders of a and log10 gdot_pl over the layer
 
-    mpirun -n 2 .venv/bin/python demos/layer_2d.py          # about 3 minutes on 2 cores
+    mpirun -n 2 .venv/bin/python demos/layer_2d.py          # about 20 s on 2 cores
 """
 from pathlib import Path
 
