@@ -319,6 +319,8 @@ class BandProblem:
     def stats(self) -> dict:
         return dict(snes_iterations=self.solver.total_its,
                     linear_solves=self.solver.total_linear,
+                    jacobian_evaluations=self.solver.jacobian_evaluations,
+                    matrix_updates=self.solver.matrix_updates,
                     cells=_compat.num_cells_global(self.mesh),
                     nodes=_compat.global_nodes(self.forms.V),
                     dofs=self.solver.N,

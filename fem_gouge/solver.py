@@ -147,6 +147,8 @@ class BorderedSolver:
         self.total_its = 0
         self.total_linear = 0
         self.damped_steps = 0
+        self.jacobian_evaluations = 0        # assemblies of the Jacobian
+        self.matrix_updates = 0              # changes of M, each one factorisation (LU)
         self.last_reason = 0
 
     # --- the bordered matrix ------------------------------------------------------------------
@@ -267,11 +269,13 @@ class BorderedSolver:
                 vals[len(vals) - self.N:] = srow
         self._K[:] = (self._identity - vals) / dt       # keep K = (I - J)/h for later steps
         self._K_h, self._K_valid = dt, True
+        self.jacobian_evaluations += 1
         if self._jacobian_mode == "fresh":
             self._jacobian_mode = "kept"
         self._set_matrix_values(vals)
 
     def _set_matrix_values(self, vals):
+        self.matrix_updates += 1
         self.M.setValuesCSR(self._ai, self._aj, vals)
         self.M.assemble()
 
