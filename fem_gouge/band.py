@@ -87,7 +87,10 @@ class BandProblem:
         self.Q, nodes = _compat.p1_component_space(fm.V)
         self._chi_index = nodes * self.bs
         self.fields = {name: _compat.function(self.Q, name) for name in OUTPUT_FIELDS}
-        _compat.values(self.fields["a"])[:] = self.P.a0
+        # the local arrays of the fields and of forms.u, forms.u_n (fixed for their lifetime)
+        self._values = {name: _compat.values(f) for name, f in self.fields.items()}
+        self._u_values, self._un_values = _compat.values(fm.u), _compat.values(fm.u_n)
+        self._values["a"][:] = self.P.a0
         self._n_q = _compat.owned_nodes(self.Q)
         y_q = _compat.dof_coordinates(self.Q)[:self._n_q, mesh_mod.y_axis(self.mesh)]
         y_all = np.hstack(self.comm.allgather(y_q))
@@ -112,7 +115,7 @@ class BandProblem:
         return self._pack(self._u_acc, self._s_acc)
 
     def trial_state(self) -> np.ndarray:
-        return self._pack(_compat.values(self.forms.u), _compat.constant_value(self.forms.s))
+        return self._pack(self._u_values, _compat.constant_value(self.forms.s))
 
     def magnitude(self, u: np.ndarray) -> np.ndarray:
         """Error scale per entry: chi^2 for chi (gdot_pl ~ exp(-1/chi): the error in 1/chi), |a|,
@@ -131,13 +134,14 @@ class BandProblem:
             + [slice(self.n_f, self.n_f + (1 if self.owns_s else 0))]
 
     def _load(self, function, constant, vec):
-        """function, constant <- vec (owned entries + s on the last rank), or the accepted
-        state when vec is None."""
+        """function (forms.u or forms.u_n), constant <- vec (owned entries + s on the last
+        rank), or the accepted state when vec is None."""
+        values = self._u_values if function is self.forms.u else self._un_values
         if vec is None:
-            _compat.values(function)[:] = self._u_acc
+            values[:] = self._u_acc
             _compat.set_constant(constant, self._s_acc)
             return
-        _compat.values(function)[:self.n_f] = vec[:self.n_f]
+        values[:self.n_f] = vec[:self.n_f]
         s = vec[self.n_f] if self.owns_s else None
         if self.comm.size > 1:
             _compat.scatter_forward(function)
@@ -180,7 +184,7 @@ class BandProblem:
     def _check_trial(self) -> str:
         """'' if the trial state is admissible, else why not (collective)."""
         fm = self.forms
-        u = _compat.values(fm.u)[:self.n_f]
+        u = self._u_values[:self.n_f]
         u_old = self._u_acc[:self.n_f]
         s = _compat.constant_value(fm.s)
         flags = [not (np.isfinite(u.sum()) and math.isfinite(s)),
@@ -208,17 +212,16 @@ class BandProblem:
             raise RuntimeError("accept() without a successful try_step()")
         fm = self.forms
         h = _compat.constant_value(fm.dt)
-        self._u_acc = _compat.values(fm.u).copy()
+        self._u_acc = self._u_values.copy()
         self._s_acc = _compat.constant_value(fm.s)
         self._update_fields()
-        n, f = self._n_q, self.fields
-        chi, a, g = (_compat.values(f[k])[:n] for k in ("chi", "a", "gdot_pl"))
-        chi_b, a_b = self._nodal(_compat.values(fm.u_n))
+        n, f = self._n_q, self._values
+        chi, a, g = (f[k][:n] for k in ("chi", "a", "gdot_pl"))
+        chi_b, a_b = self._nodal(self._un_values)
         adot = (a - a_b) / h if fm.evolve_a else 0.0
         rates = local_rates(self.P, self._s_acc, chi, a, (chi - chi_b) / h, adot, gdot_pl=g)
         self.energy.add(dt, dict(zip(rates, self._domain_means(list(rates.values())))))
-        ps = _compat.values(f["plastic_strain"])
-        ps += dt * _compat.values(f["gdot_pl"])
+        f["plastic_strain"] += dt * f["gdot_pl"]
         self.t += dt
         self._trial = None
 
@@ -226,7 +229,7 @@ class BandProblem:
     def checkpoint_state(self) -> dict:
         """The accepted state on this rank (all local entries, ghosts included)."""
         return {"u": self._u_acc, "s": self._s_acc, "t": self.t,
-                "plastic_strain": _compat.values(self.fields["plastic_strain"]).copy(),
+                "plastic_strain": self._values["plastic_strain"].copy(),
                 **self.solver.jacobian_state(), **self.energy.checkpoint_state()}
 
     def restore_state(self, data: dict):
@@ -238,7 +241,7 @@ class BandProblem:
         self._restore()
         self._load(self.forms.u_n, self.forms.s_n, None)
         self._update_fields()
-        _compat.values(self.fields["plastic_strain"])[:] = data["plastic_strain"]
+        self._values["plastic_strain"][:] = data["plastic_strain"]
         self._trial = None
 
     # --- derived quantities ---------------------------------------------------------------------
@@ -258,19 +261,17 @@ class BandProblem:
     def _update_fields(self):
         """chi, a, gdot_pl at the nodes of Q from the accepted state (eq:D_pl); Lambda, which
         only the output needs, in output_fields."""
-        u, f = self._u_acc, self.fields
+        u, f = self._u_acc, self._values
         chi = u[self._chi_index]
-        _compat.values(f["chi"])[:] = chi
+        f["chi"][:] = chi
         if self.forms.evolve_a:
-            _compat.values(f["a"])[:] = u[self._chi_index + 1]
-        a = _compat.values(f["a"])
-        _compat.values(f["gdot_pl"])[:] = laws.gdot_pl(self.P, self._s_acc, chi, a)
+            f["a"][:] = u[self._chi_index + 1]
+        f["gdot_pl"][:] = laws.gdot_pl(self.P, self._s_acc, chi, f["a"])
 
     def output_fields(self) -> dict:
         """The fields of OUTPUT_FIELDS, Lambda = 2 exp(-1/chi) (eq:Lambda_eq) brought up to date."""
-        f = self.fields
-        _compat.values(f["Lambda"])[:] = laws.Lambda(self.P, _compat.values(f["chi"]))
-        return f
+        self._values["Lambda"][:] = laws.Lambda(self.P, self._values["chi"])
+        return self.fields
 
     @property
     def stress(self) -> float:
@@ -281,7 +282,7 @@ class BandProblem:
         mid-line)."""
         if self._midline is not None:
             return self._midline.sample({n: self.fields[n] for n in names})
-        local = np.vstack([_compat.values(self.fields[n])[:self._n_q] for n in names])
+        local = np.vstack([self._values[n][:self._n_q] for n in names])
         allv = local if self.comm.size == 1 else np.hstack(self.comm.allgather(local))
         out = {"y": self._y_sorted}
         out.update({n: allv[i][self._y_order] for i, n in enumerate(names)})
@@ -301,7 +302,7 @@ class BandProblem:
             gdot_pl_center=float(g["gdot_pl"][i0]),
             a_edge=float(g["a"][iL]),
             mean_gdot_pl=self._domain_means(
-                [_compat.values(self.fields["gdot_pl"])[:self._n_q]])[0],
+                [self._values["gdot_pl"][:self._n_q]])[0],
             band_width=level_set_width(y, g["gdot_pl"], 0.5 * gmax) if gmax > 0 else 0.0,
             comminuted_width=level_set_width(y, g["a"], 0.5 * self.P.a0, above=False),
         )

@@ -103,6 +103,7 @@ class BorderedSolver:
         self.owner = self.size - 1           # rank owning s: the last one, after all fields
         V = fm.V
         self.bs = _compat.block_size(V)
+        self._u_values = _compat.values(fm.u)    # the local array of forms.u (fixed)
         self.n_f = _compat.owned_nodes(V) * self.bs
         self.N_f = _compat.global_nodes(V) * self.bs
         self.f0 = _compat.node_range(V)[0] * self.bs
@@ -191,7 +192,7 @@ class BorderedSolver:
     # --- state <-> Newton vector ----------------------------------------------------------------
     def pack(self) -> np.ndarray:
         """The current fields (and s) as the local part of the dimensionless Newton vector."""
-        u = _compat.values(self.forms.u)[:self.n_f]
+        u = self._u_values[:self.n_f]
         parts = [u]
         if self.n_s:
             parts.append([_compat.constant_value(self.forms.s)])
@@ -202,7 +203,7 @@ class BorderedSolver:
         anywhere (collective)."""
         xa = x.array_r * self.x_scale
         fields = xa[:self.n_f]
-        _compat.values(self.forms.u)[:self.n_f] = fields
+        self._u_values[:self.n_f] = fields
         bad = not fields.min(initial=np.inf) > 0.0
         if self.size > 1:
             _compat.scatter_forward(self.forms.u)
