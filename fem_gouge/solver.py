@@ -400,6 +400,8 @@ class BorderedSolver:
             self.snes.solve(None, self.x)
         except PETSc.Error as exc:
             return False, 0, f"PETSc error in SNES: {exc}"
+        finally:        # the test and its verdict belong to this solve only: a later residual
+            self._newton, self._verdict = None, None     # evaluation must assemble
         its = self.snes.getIterationNumber()
         self.total_its += its
         self.total_linear += self.snes.getLinearSolveIterations()

@@ -2,6 +2,7 @@
 kept over many steps, PETSc factors the matrix only when it changes, and a run with a fresh
 Jacobian at every iteration (fixed steps, full Newton) agrees with it to the time tolerance."""
 import numpy as np
+import pytest
 from mpi4py import MPI
 from petsc4py import PETSc
 
@@ -36,3 +37,13 @@ def test_kept_jacobian_run_agrees_with_full_newton_fixed_steps():
     fixed, _, _ = _run(integrator="bdf2", fixed_dt=True, dt_initial_strain=2e-5)
     s_fixed = np.interp(adaptive["strain"], fixed["strain"], fixed["stress"])
     assert np.max(np.abs(adaptive["stress"] - s_fixed)) < 2e-3 * fixed["stress"].max()
+
+
+def test_residual_after_a_run_is_assembled_again():
+    """The NewtonTest's verdict belongs to one solve: du/dt at the state a run ended on (what a
+    new stepper on the same problem starts from) is the real rate, not a skipped residual."""
+    _, _, prob = _run()
+    rate = prob.rate()
+    mean = prob.series_row()["mean_gdot_pl"]
+    assert np.all(np.isfinite(rate)) and np.abs(rate[:-1]).max() > 0
+    assert rate[-1] == pytest.approx(prob.P.G * (prob.scn.loading.gdot - mean), rel=1e-10)
