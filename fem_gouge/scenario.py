@@ -23,6 +23,7 @@ from importlib import resources
 from pathlib import Path
 
 from .params import Params, ParameterError, _p, check_value
+from .stepping import METHODS
 
 KINDS = ("homogeneous", "band", "layer")
 
@@ -74,8 +75,7 @@ class MeshOptions:
 class SolverOptions:
     integrator: str = _p("ndf", "-", "-", "-", "'ndf' (variable-order NDF, orders 1-5), 'bdf' "
                          "(variable-order BDF, 1-5), 'bdf2' (BDF, 1-2) or 'euler' (backward "
-                         "Euler)", check="choice",
-                         choices=("ndf", "bdf", "bdf2", "euler"))
+                         "Euler)", check="choice", choices=tuple(METHODS))
     rtol: float = _p(1e-6, "-", "1", "-", "relative local error per time step (chi: error in 1/chi)")
     dt_initial_strain: float = _p(1e-4, "-", "1", "-", "first step, as strain gdot dt")
     dt_max_strain: float = _p(5e-3, "-", "1", "-", "largest step, as strain gdot dt")
