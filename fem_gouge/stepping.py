@@ -134,6 +134,7 @@ class StepInfo:
     dt: float
     newton_its: int
     milestone: float | None = None
+    step: int = 0                  # the number of accepted steps, this one included
 
 
 def _rescale_matrix(order: int, factor: float) -> np.ndarray:
@@ -321,7 +322,8 @@ class AdaptiveStepper:
             self._choose_order_and_step(order, err, scale, safety)
         if landed and landing_from is not None and landing_from > st.h:
             self._set_h(min(landing_from, opt.growth_max * st.h))
-        return StepInfo(t=st.t, dt=h, newton_its=its, milestone=t_stop if landed else None)
+        return StepInfo(t=st.t, dt=h, newton_its=its, milestone=t_stop if landed else None,
+                        step=st.steps)
 
     def _update_differences(self, order: int, d):
         """D after an accepted step of order `order` whose Newton correction was d."""
