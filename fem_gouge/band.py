@@ -8,8 +8,9 @@ stepped by fem_gouge.stepping.AdaptiveStepper (variable-order BDF).
                 on_step=lambda info: rows.append(prob.series_row()))
 
 BandProblem implements the stepping protocol (comm, state, rate, magnitude, error_blocks,
-try_step, trial_state, accept(dt)) and offers series_columns, series_row(), profile(), field_writer(path)
-and stats().  State layout: the locally owned field entries (chi, or chi and a interleaved per
+try_step, trial_state, accept(dt)) and offers series_columns, take_series() (the rows of the
+steps accepted since the last call, computed together: see _sync), series_row() (the accepted
+state's), profile(), field_writer(path) and stats().  State layout: the locally owned field entries (chi, or chi and a interleaved per
 node), then s on the last rank only.  The forms (fem_gouge.forms) and the Newton solver
 (fem_gouge.solver) are dimension independent; kind = 'layer' runs them on the 2-D layer, where
 the profile, the point values and the widths are taken along the mid-line x = W/2
@@ -35,6 +36,8 @@ from .solver import BorderedSolver, NewtonOptions
 from .widths import level_set_width
 
 
+SERIES_BATCH = 64          # accepted steps whose outputs are computed together, at most
+LOG_ENTRIES = 1_000_000    # and at most this many logged state entries (8 MB)
 OUTPUT_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda")
 SERIES_COLUMNS = ("stress", "chi_center", "a_center", "gdot_pl_center", "a_edge", "mean_gdot_pl",
                   "band_width", "comminuted_width") + ENERGY_COLUMNS
@@ -102,6 +105,13 @@ class BandProblem:
         self._w_q = self.solver.w[self._chi_index[:self._n_q]]
         self._midline = layer_mod.MidLine(self.mesh) if _compat.gdim(self.mesh) == 2 else None
         self._update_fields()
+        # accepted steps whose outputs are not computed yet, and computed series rows not taken
+        # yet (see _sync); a 2-D layer samples its mid-line from the fields of one state
+        self._log, self._rows = [], []
+        self.series_batch = 1 if self._midline is not None else \
+            int(np.clip(LOG_ENTRIES // (2 * u.size), 1, SERIES_BATCH))
+        self._current_row = self._state_rows(np.array([self._s_acc]), self._u_acc[None, :],
+                                             self.energy.as_dict())
         self.rejections = {}
 
     # --- stepping protocol ---------------------------------------------------------------------
@@ -206,28 +216,23 @@ class BandProblem:
         return ""
 
     def accept(self, dt: float):
-        """Make the trial state the accepted one; add the step's energy, with the rates at the
-        new state and the step's time derivatives (u - base)/h, times dt."""
+        """Make the trial state the accepted one.  The step's outputs (series row, energy,
+        plastic strain) are computed later, for many steps at once (_sync)."""
         if self._trial is None:
             raise RuntimeError("accept() without a successful try_step()")
-        fm = self.forms
-        h = _compat.constant_value(fm.dt)
         self._u_acc = self._u_values.copy()
-        self._s_acc = _compat.constant_value(fm.s)
-        self._update_fields()
-        n, f = self._n_q, self._values
-        chi, a, g = (f[k][:n] for k in ("chi", "a", "gdot_pl"))
-        chi_b, a_b = self._nodal(self._un_values)
-        adot = (a - a_b) / h if fm.evolve_a else 0.0
-        rates = local_rates(self.P, self._s_acc, chi, a, (chi - chi_b) / h, adot, gdot_pl=g)
-        self.energy.add(dt, dict(zip(rates, self._domain_means(list(rates.values())))))
-        f["plastic_strain"] += dt * f["gdot_pl"]
+        self._s_acc = _compat.constant_value(self.forms.s)
+        self._log.append((dt, _compat.constant_value(self.forms.dt), self._s_acc,
+                          self._u_acc, self._un_values.copy()))
         self.t += dt
         self._trial = None
+        if len(self._log) >= self.series_batch:
+            self._sync()
 
     # --- checkpoint/restart -------------------------------------------------------------------
     def checkpoint_state(self) -> dict:
         """The accepted state on this rank (all local entries, ghosts included)."""
+        self._sync()
         return {"u": self._u_acc, "s": self._s_acc, "t": self.t,
                 "plastic_strain": self._values["plastic_strain"].copy(),
                 **self.solver.jacobian_state(), **self.energy.checkpoint_state()}
@@ -240,23 +245,28 @@ class BandProblem:
         self.solver.restore_jacobian_state(data)
         self._restore()
         self._load(self.forms.u_n, self.forms.s_n, None)
+        self._log, self._rows = [], []
         self._update_fields()
         self._values["plastic_strain"][:] = data["plastic_strain"]
+        self._current_row = self._state_rows(np.array([self._s_acc]), self._u_acc[None, :],
+                                             self.energy.as_dict())
         self._trial = None
 
     # --- derived quantities ---------------------------------------------------------------------
     def _nodal(self, u: np.ndarray):
-        """(chi, a) at the owned nodes of Q from a local array of V (a: a0 if not evolved)."""
+        """(chi, a) at the owned nodes of Q from a local array of V, or from local arrays in the
+        rows of u (a: a0 if not evolved)."""
         idx = self._chi_index[:self._n_q]
-        return u[idx], (u[idx + 1] if self.forms.evolve_a else self.P.a0)
+        return u[..., idx], (u[..., idx + 1] if self.forms.evolve_a else self.P.a0)
 
-    def _domain_means(self, nodal: list) -> list:
-        """Domain means of nodal values (owned nodes of Q) by the vertex rule, sum_i w_i f_i /
-        |Omega|: what assembling f dx_v gives, without the assembly (collective)."""
-        local = np.array([self._w_q @ f if np.ndim(f) else f * self._w_q.sum() for f in nodal])
+    def _domain_means(self, nodal) -> np.ndarray:
+        """Domain means of nodal values (rows of nodal at the owned nodes of Q) by the vertex
+        rule, sum_i w_i f_i / |Omega|: what assembling f dx_v gives, without the assembly
+        (collective)."""
+        local = np.asarray(nodal) @ self._w_q
         if self.comm.size > 1:
             local = self.comm.allreduce(local, op=MPI.SUM)
-        return list(local / self.forms.volume)
+        return local / self.forms.volume
 
     def _update_fields(self):
         """chi, a, gdot_pl at the nodes of Q from the accepted state (eq:D_pl); Lambda, which
@@ -268,8 +278,80 @@ class BandProblem:
             f["a"][:] = u[self._chi_index + 1]
         f["gdot_pl"][:] = laws.gdot_pl(self.P, self._s_acc, chi, f["a"])
 
+    def _sync(self):
+        """Bring the outputs up to date with the steps accepted since the last call: their
+        series rows (kept for take_series), the energy budget, the plastic strain and the
+        output fields.  Vectorised over the steps: per step, this bookkeeping would cost as
+        much as the Newton solve of a 1-D band (collective)."""
+        if not self._log:
+            return
+        dt, h, s, U, base = (np.array(c) for c in zip(*self._log))
+        self._log = []
+        n = self._n_q
+        chi, a = self._nodal(U)
+        chi_b, a_b = self._nodal(base)
+        g = laws.gdot_pl(self.P, s[:, None], chi, a)
+        adot = (a - a_b) / h[:, None] if self.forms.evolve_a else 0.0
+        rates = local_rates(self.P, s[:, None], chi, a, (chi - chi_b) / h[:, None], adot,
+                            gdot_pl=g)
+        means = self._domain_means(np.stack([np.broadcast_to(r, g.shape) for r in
+                                             rates.values()]))
+        totals = self.energy.add_steps(dt, dict(zip(rates, means)))
+        ps = self._values["plastic_strain"]
+        ps[:n] = np.cumsum(np.vstack([ps[:n], dt[:, None] * g]), axis=0)[-1]
+        self._update_fields()
+        rows = self._state_rows(s, U, totals, chi=chi, a=a, g=g)
+        self._rows.append(rows)
+        self._current_row = {c: v[-1:] for c, v in rows.items()}
+
+    def _state_rows(self, s, U, energy_totals, chi=None, a=None, g=None) -> dict:
+        """The series columns (arrays over the rows of U: local states, s: their stresses) with
+        the given energy totals.  On a 2-D layer the values along the mid-line are those of the
+        output fields, so U must be the accepted state alone (series_batch = 1)."""
+        if self._midline is not None:
+            line = self._midline.sample({k: self.fields[k] for k in ("chi", "a", "gdot_pl")})
+            y = line["y"]
+            i0, iL = int(np.argmin(np.abs(y))), int(np.argmin(np.abs(y - self.L)))
+            chi_y, a_y, g_y = (line[k][None, :] for k in ("chi", "a", "gdot_pl"))
+            mean_g = self._domain_means(self._values["gdot_pl"][:self._n_q][None, :])
+        else:
+            if chi is None:
+                chi, a = self._nodal(U)
+                g = laws.gdot_pl(self.P, s[:, None], chi, a)
+            a = np.broadcast_to(a, chi.shape)
+            y, i0, iL = self._y_sorted, self._i_center, self._i_edge
+            local = np.stack([chi, a, g])
+            allv = local if self.comm.size == 1 else np.concatenate(
+                self.comm.allgather(local), axis=2)
+            chi_y, a_y, g_y = allv[:, :, self._y_order]
+            mean_g = self._domain_means(g)
+        rows = dict(stress=np.asarray(s, dtype=float), chi_center=chi_y[:, i0],
+                    a_center=a_y[:, i0], gdot_pl_center=g_y[:, i0], a_edge=a_y[:, iL],
+                    mean_gdot_pl=mean_g,
+                    band_width=level_set_width(y, g_y, 0.5 * g_y.max(axis=1)),
+                    comminuted_width=level_set_width(y, a_y, 0.5 * self.P.a0, above=False))
+        rows.update({k: np.broadcast_to(v, rows["stress"].shape)
+                     for k, v in energy_totals.items()})
+        return rows
+
+    def take_series(self) -> dict:
+        """The series columns of every step accepted since the last call, in order
+        ({column: array}; collective)."""
+        self._sync()
+        rows, self._rows = self._rows, []
+        if not rows:
+            return {c: np.empty(0) for c in SERIES_COLUMNS}
+        return {c: np.concatenate([r[c] for r in rows]) for c in SERIES_COLUMNS}
+
+    def series_row(self) -> dict:
+        """The series row of the accepted state (collective; valid on every rank).  Does not
+        consume the rows that take_series returns."""
+        self._sync()
+        return {c: float(v[0]) for c, v in self._current_row.items()}
+
     def output_fields(self) -> dict:
         """The fields of OUTPUT_FIELDS, Lambda = 2 exp(-1/chi) (eq:Lambda_eq) brought up to date."""
+        self._sync()
         self._values["Lambda"][:] = laws.Lambda(self.P, self._values["chi"])
         return self.fields
 
@@ -280,6 +362,7 @@ class BandProblem:
     def _gathered(self, names=("chi", "a", "gdot_pl")) -> dict:
         """Nodal arrays of the accepted state sorted by y, on every rank (2-D: along the
         mid-line)."""
+        self._sync()
         if self._midline is not None:
             return self._midline.sample({n: self.fields[n] for n in names})
         local = np.vstack([self._values[n][:self._n_q] for n in names])
@@ -287,27 +370,6 @@ class BandProblem:
         out = {"y": self._y_sorted}
         out.update({n: allv[i][self._y_order] for i, n in enumerate(names)})
         return out
-
-    def series_row(self) -> dict:
-        """One row of the time series for the accepted state (collective; valid on every rank)."""
-        g = self._gathered()
-        y, i0, iL = g["y"], self._i_center, self._i_edge
-        if self._midline is not None:
-            i0, iL = int(np.argmin(np.abs(y))), int(np.argmin(np.abs(y - self.L)))
-        gmax = float(g["gdot_pl"].max())
-        row = dict(
-            stress=self.stress,
-            chi_center=float(g["chi"][i0]),
-            a_center=float(g["a"][i0]),
-            gdot_pl_center=float(g["gdot_pl"][i0]),
-            a_edge=float(g["a"][iL]),
-            mean_gdot_pl=self._domain_means(
-                [self._values["gdot_pl"][:self._n_q]])[0],
-            band_width=level_set_width(y, g["gdot_pl"], 0.5 * gmax) if gmax > 0 else 0.0,
-            comminuted_width=level_set_width(y, g["a"], 0.5 * self.P.a0, above=False),
-        )
-        row.update(self.energy.as_dict())
-        return row
 
     def profile(self) -> dict:
         """y, chi, a, gdot_pl (and plastic_strain, Lambda) at the nodes, sorted by y (every rank)."""

@@ -36,10 +36,20 @@ class EnergyBudget:
 
     def add(self, dt: float, rates: dict):
         """Add one step, given the (domain-averaged) rates at its end, as from local_rates."""
+        self.add_steps(np.array([dt]), {k: np.array([rates[k]], dtype=float) for k in rates})
+
+    def add_steps(self, dts: np.ndarray, rates: dict) -> dict:
+        """Add n steps of lengths dts with the rates (arrays of n) at their ends; return the
+        totals after each step ({column: array of n}).  np.cumsum accumulates left to right, so
+        the totals are bitwise those of adding the steps one by one."""
+        out = {}
         for name in ENERGY_COLUMNS:
-            new = float(rates[name])
-            self.totals[name] += 0.5 * dt * (self.last_rates[name] + new)
-            self.last_rates[name] = new
+            new = np.asarray(rates[name], dtype=float)
+            previous = np.concatenate([[self.last_rates[name]], new[:-1]])
+            totals = np.cumsum(np.concatenate([[self.totals[name]], 0.5 * dts * (previous + new)]))
+            out[name] = totals[1:]
+            self.totals[name], self.last_rates[name] = float(totals[-1]), float(new[-1])
+        return out
 
     def as_dict(self) -> dict:
         return dict(self.totals)

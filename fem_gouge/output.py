@@ -65,8 +65,8 @@ def discard_staging(stage: Path):
 
 
 class SeriesWriter:
-    """series.csv: one row per accepted step, flushed as it goes (append=True continues a file
-    whose header is already there)."""
+    """series.csv: one row per accepted step, flushed after each batch of rows (append=True
+    continues a file whose header is already there)."""
 
     def __init__(self, path: Path, columns, append: bool = False):
         self.columns = list(columns)
@@ -75,13 +75,14 @@ class SeriesWriter:
         if not append:
             self._csv.writerow(self.columns)
 
-    def write(self, row: dict):
+    def write(self, row: dict, flush: bool = True):
         values = [row[c] for c in self.columns]
         if not all(math.isfinite(float(v)) for v in values):
             bad = [c for c, v in zip(self.columns, values) if not math.isfinite(float(v))]
             raise FloatingPointError(f"non-finite {', '.join(bad)} at t = {row.get('time')}")
         self._csv.writerow([repr(float(v)) if isinstance(v, float) else v for v in values])
-        self._file.flush()
+        if flush:
+            self._file.flush()
 
     def flush(self):
         self._file.flush()

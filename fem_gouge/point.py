@@ -33,6 +33,7 @@ class PointProblem:
         self.u = np.array(u0, dtype=float)
         self._trial = None
         self.budget = energy.EnergyBudget()
+        self._rows = []          # series rows of accepted steps not yet taken
 
     # --- unknowns -----------------------------------------------------------------------------
     def unpack(self, u):
@@ -112,6 +113,7 @@ class PointProblem:
         self.budget.add(dt, energy.local_rates(self.P, s, chi, a, chidot,
                                                adot if self.breakage else 0.0))
         self.u = self._trial
+        self._rows.append(self.series_row())
 
     # --- checkpoint/restart -------------------------------------------------------------------
     def checkpoint_state(self) -> dict:
@@ -120,6 +122,7 @@ class PointProblem:
     def restore_state(self, data: dict):
         self.u = np.array(data["u"], dtype=float)
         self.budget.restore_state(data)
+        self._rows = []
 
     # --- output -------------------------------------------------------------------------------
     series_columns = ("stress", "chi", "a", "gdot_pl") + energy.ENERGY_COLUMNS
@@ -129,6 +132,13 @@ class PointProblem:
         row = dict(stress=s, chi=chi, a=a, gdot_pl=laws.gdot_pl(self.P, s, chi, a))
         row.update(self.budget.as_dict())
         return row
+
+    series_batch = 1      # rows are made at each accept: three numbers need no batching
+
+    def take_series(self) -> dict:
+        """The series columns of the steps accepted since the last call ({column: array})."""
+        rows, self._rows = self._rows, []
+        return {c: np.array([r[c] for r in rows]) for c in self.series_columns}
 
     def stats(self) -> dict:
         return {"unknowns": int(self.u.size)}

@@ -74,11 +74,13 @@ def checked_run(scn, every: int = 1) -> Outcome:
     problem = runner.build_problem(scn)
     g = scn.loading.gdot
     a0 = scn.params.a0
-    state = {"prev_a": None, "n": 0, "violations": []}
+    state = {"prev_a": None, "violations": []}
+
+    def checked(info):
+        return info.step % every == 0
 
     def on_step(problem, row, info):
-        state["n"] += 1
-        if info is not None and state["n"] % every:
+        if info is not None and not checked(info):
             return
         prof = problem.profile()
         v = check_step(prof, state["prev_a"], a0, f"at strain {row['strain']:.6g}")
@@ -88,7 +90,8 @@ def checked_run(scn, every: int = 1) -> Outcome:
     t0 = time.perf_counter()
     out = Outcome(scenario=scn.name, status="complete")
     try:
-        series, stepper = runner.simulate(scn, problem=problem, on_step=on_step)
+        series, stepper = runner.simulate(scn, problem=problem, on_step=on_step,
+                                           needs_state=checked)
     except runner.SolverError as exc:
         out.status, out.message = "stopped", str(exc)
         out.end_strain = problem.t * g

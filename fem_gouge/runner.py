@@ -85,34 +85,57 @@ def series_columns(problem) -> tuple:
 
 
 def simulate(scn: Scenario, problem=None, stepper=None, on_step=None,
-             progress: Progress | None = None):
+             progress: Progress | None = None, needs_state=None):
     """Step `scn` to its end strain.  on_step(problem, row, info) is called for the initial
-    state (info None, unless the stepper continues a run) and after every accepted step; row
-    holds time, strain, the problem's columns, dt, newton_its.  Returns (series, stepper),
-    series holding the rows of this call as numpy arrays."""
+    state (info None, unless the stepper continues a run) and for every accepted step, in
+    order; row holds time, strain, the problem's columns, dt, newton_its.  The rows come in
+    batches of up to problem.series_batch steps (the problem computes their outputs together),
+    so when on_step sees a row the problem may already be further on: it is at that row's
+    state only for the last row of a batch (info.step == stepper.state.steps), which
+    needs_state(info) -> True forces for a step (and every milestone step is).
+    Returns (series, stepper), series holding the rows of this call as numpy arrays."""
     problem = problem or build_problem(scn)
     stepper = stepper or AdaptiveStepper(problem, stepper_options(scn))
     g = scn.loading.gdot
     columns = series_columns(problem)
     series = {c: [] for c in columns}
+    pending = []              # the StepInfo of accepted steps whose rows are not out yet
 
-    def record(info):
-        row = dict(time=stepper.state.t, strain=stepper.state.t * g, **problem.series_row(),
-                   dt=info.dt if info else 0.0, newton_its=info.newton_its if info else 0)
+    def emit(row, info):
         for c in columns:
             series[c].append(row[c])
-        if progress is not None:
-            progress.update(row)
         if on_step is not None:
             on_step(problem, row, info)
 
+    def flush():
+        if not pending:
+            return
+        batch = problem.take_series()
+        infos = list(pending)
+        pending.clear()
+        for i, info in enumerate(infos):
+            row = dict(time=info.t, strain=info.t * g, dt=info.dt, newton_its=info.newton_its,
+                       **{c: float(batch[c][i]) for c in problem.series_columns})
+            emit(row, info)
+        if progress is not None:
+            progress.update(row)
+
+    def on_accepted(info):
+        pending.append(info)
+        if len(pending) >= problem.series_batch or info.milestone is not None \
+                or (needs_state is not None and needs_state(info)):
+            flush()
+
     if stepper.state.steps == 0:
-        record(None)
+        emit(dict(time=stepper.state.t, strain=stepper.state.t * g, dt=0.0, newton_its=0,
+                  **problem.series_row()), None)
     try:
         stepper.run(scn.loading.end_strain / g,
                     milestones=[s / g for s in milestone_strains(scn)],
-                    on_step=record)
+                    on_step=on_accepted)
+        flush()
     except StepSizeError as exc:
+        flush()               # the rows up to the failure
         raise SolverError(f"{scn.name}: time integration failed at strain "
                           f"{stepper.state.t * g:.6g}: {exc}") from None
     finally:
@@ -187,23 +210,26 @@ def _default_comm(scn: Scenario, comm):
 def _execute(scn, problem, stepper, out, stage, comm, quiet, prior) -> RunResult:
     """Step to the end, writing into stage; finish, or on a signal stop cleanly (see module)."""
     rank = comm.rank if comm is not None else 0
-    writers, on_step = [], None
+    writers, on_step, needs_state = [], None, None
     stop = _StopOnSignal(comm)
     if stage is not None:
-        on_step, writers = _file_callbacks(scn, problem, stepper, stage, rank, comm, prior)
+        on_step, writers, needs_state = _file_callbacks(scn, problem, stepper, stage, rank,
+                                                        comm, prior)
     t_wall = time.perf_counter()
 
     def on_step_and_signals(problem, row, info):
         if on_step is not None:
             on_step(problem, row, info)
-        if stop.requested():
+        # at the end of a batch only: the problem's state is then this row's (a checkpoint)
+        if info is not None and info.step == stepper.state.steps and stop.requested():
             raise _Stop
 
     status, series = "complete", None
     try:
         with stop:
             series, _ = simulate(scn, problem, stepper, on_step=on_step_and_signals,
-                                 progress=Progress(scn, quiet=quiet or rank != 0))
+                                 progress=Progress(scn, quiet=quiet or rank != 0),
+                                 needs_state=needs_state)
     except _Stop:
         status = "interrupted"
     except BaseException:
@@ -263,7 +289,9 @@ def _companions(scn: Scenario) -> dict:
 
 
 def _file_callbacks(scn, problem, stepper, stage: Path, rank: int, comm, prior):
-    """Callbacks writing series.csv, profiles, fields and checkpoints during the run."""
+    """Callbacks writing series.csv, profiles, fields and checkpoints during the run:
+    (on_step, writers, needs_state), needs_state(info) saying which steps write the problem's
+    state (fields, checkpoints; profiles are at milestones)."""
     writers = []
     series_writer = None
     if rank == 0:
@@ -275,6 +303,7 @@ def _file_callbacks(scn, problem, stepper, stage: Path, rank: int, comm, prior):
         field_writer = problem.field_writer(stage / "fields.xdmf")
         writers.append(field_writer)
     g = scn.loading.gdot
+    every_output = scn.output.output_every if field_writer is not None else 0
     every_checkpoint = scn.output.checkpoint_every
     t_wall = time.perf_counter()
 
@@ -282,10 +311,14 @@ def _file_callbacks(scn, problem, stepper, stage: Path, rank: int, comm, prior):
         return milestone is not None and any(math.isclose(s, milestone, rel_tol=1e-9)
                                              for s in strains)
 
+    def needs_state(info):
+        return bool((every_output and info.step % every_output == 0)
+                    or (every_checkpoint and info.step % every_checkpoint == 0))
+
     def on_step(problem, row, info):
-        steps = stepper.state.steps
+        steps = info.step if info is not None else stepper.state.steps
         if series_writer is not None:
-            series_writer.write(row)
+            series_writer.write(row, flush=info is None or steps == stepper.state.steps)
         milestone = info.milestone * g if info and info.milestone is not None else None
         for s in scn.output.profiles:
             if matches([s], milestone):
@@ -293,9 +326,8 @@ def _file_callbacks(scn, problem, stepper, stage: Path, rank: int, comm, prior):
                 if rank == 0:
                     output.write_profile(stage / "profiles", s, prof)
         if field_writer is not None:
-            every = scn.output.output_every
             if info is None or matches(scn.output.output_strains, milestone) \
-                    or (every and steps % every == 0) \
+                    or (every_output and steps % every_output == 0) \
                     or math.isclose(row["strain"], scn.loading.end_strain, rel_tol=1e-12):
                 field_writer.write(row["time"])
         if every_checkpoint and info is not None and steps % every_checkpoint == 0:
@@ -306,7 +338,7 @@ def _file_callbacks(scn, problem, stepper, stage: Path, rank: int, comm, prior):
             wall = time.perf_counter() - t_wall + (prior or {}).get("wall_time_s", 0.0)
             _save_checkpoint(scn, problem, stepper, stage, comm, wall)
 
-    return on_step, writers
+    return on_step, writers, needs_state
 
 
 def _summary(scn, problem, stepper, series, wall, status) -> dict:

@@ -113,3 +113,31 @@ def test_same_forms_and_solver_run_on_a_2d_layer():
         chi = chi_nodes[ys == yv]
         assert chi.size >= 2
         assert np.ptp(chi) <= 1e-5 * chi.max()    # x-invariant up to quadrature of the diffusion
+
+
+def test_batched_outputs_equal_per_step_outputs(run_past_peak):
+    """BandProblem computes the outputs of many accepted steps at once (take_series, as
+    runner.simulate uses it); the fixture asked for a row after every step.  The numbers must
+    not depend on the batching."""
+    scn, prob, stepper, rows = run_past_peak
+    fresh = BandProblem(scn, comm=MPI.COMM_WORLD)
+    assert fresh.series_batch > 1
+    st = AdaptiveStepper(fresh, stepper_options(scn))
+    st.run(scn.loading.end_strain / scn.loading.gdot)
+    series = fresh.take_series()
+    assert st.state.steps == stepper.state.steps == len(series["stress"])
+    for c in SERIES_COLUMNS:
+        np.testing.assert_array_equal(series[c], [r[c] for r in rows[1:]], err_msg=c)
+    np.testing.assert_array_equal(fresh.output_fields()["plastic_strain"].x.array,
+                                  prob.output_fields()["plastic_strain"].x.array)
+    assert fresh.take_series()["stress"].size == 0          # taken once
+
+
+def test_level_set_width_of_many_profiles_is_that_of_each():
+    y = np.linspace(-1.0, 1.0, 7)
+    f = np.array([np.cos(y), 1.0 - y ** 2, np.zeros(7)])
+    levels = np.array([0.7, 0.5, 0.0])
+    widths = level_set_width(y, f, levels)
+    assert widths.shape == (3,)
+    for w, fi, lev in zip(widths, f, levels):
+        assert w == pytest.approx(level_set_width(y, fi, lev), rel=1e-14)
