@@ -57,6 +57,7 @@ internal, where petsc4py 3.18 cannot save and restore them (and TSBDF has a fixe
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -137,10 +138,17 @@ class StepInfo:
     step: int = 0                  # the number of accepted steps, this one included
 
 
-def _rescale_matrix(order: int, factor: float) -> np.ndarray:
+@functools.lru_cache(maxsize=None)
+def _rescale_parts(order: int):
+    """(i, j) for i, j = 1..order, and U = R(1): the constant parts of R."""
+    i = np.arange(1.0, order + 1)[:, None]
+    j = np.arange(1.0, order + 1)
+    return i, j, _rescale_matrix(order, 1.0, (i, j))
+
+
+def _rescale_matrix(order: int, factor: float, parts=None) -> np.ndarray:
     """Shampine & Reichelt's R: D_new = (R U)^T D for a step size change by `factor`, U = R(1)."""
-    i = np.arange(1, order + 1)[:, None]
-    j = np.arange(1, order + 1)
+    i, j = parts if parts is not None else _rescale_parts(order)[:2]
     M = np.zeros((order + 1, order + 1))
     M[1:, 1:] = (i - 1 - factor * j) / i
     M[0] = 1.0
@@ -149,7 +157,7 @@ def _rescale_matrix(order: int, factor: float) -> np.ndarray:
 
 def change_D(D: np.ndarray, order: int, factor: float):
     """Rescale the differences D (in place) from step h to factor * h."""
-    RU = _rescale_matrix(order, factor) @ _rescale_matrix(order, 1.0)
+    RU = _rescale_matrix(order, factor) @ _rescale_parts(order)[2]
     D[:order + 1] = RU.T @ D[:order + 1]
 
 
