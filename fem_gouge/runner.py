@@ -98,27 +98,32 @@ def simulate(scn: Scenario, problem=None, stepper=None, on_step=None,
     stepper = stepper or AdaptiveStepper(problem, stepper_options(scn))
     g = scn.loading.gdot
     columns = series_columns(problem)
-    series = {c: [] for c in columns}
+    series = {c: [] for c in columns}      # per column, one array per batch of rows
     pending = []              # the StepInfo of accepted steps whose rows are not out yet
 
-    def emit(row, info):
+    def emit(batch: dict, infos: list):
         for c in columns:
-            series[c].append(row[c])
+            series[c].append(batch[c])
+        if on_step is None and progress is None:
+            return
+        values = {c: batch[c].tolist() for c in columns}
+        rows = [{c: values[c][i] for c in columns} for i in range(len(infos))]
         if on_step is not None:
-            on_step(problem, row, info)
+            for row, info in zip(rows, infos):
+                on_step(problem, row, info)
+        if progress is not None:
+            progress.update(rows[-1])
 
     def flush():
         if not pending:
             return
         batch = problem.take_series()
+        batch.update(time=np.array([i.t for i in pending]), dt=np.array([i.dt for i in pending]),
+                     newton_its=np.array([i.newton_its for i in pending]))
+        batch["strain"] = batch["time"] * g
         infos = list(pending)
         pending.clear()
-        for i, info in enumerate(infos):
-            row = dict(time=info.t, strain=info.t * g, dt=info.dt, newton_its=info.newton_its,
-                       **{c: float(batch[c][i]) for c in problem.series_columns})
-            emit(row, info)
-        if progress is not None:
-            progress.update(row)
+        emit(batch, infos)
 
     def on_accepted(info):
         pending.append(info)
@@ -127,8 +132,9 @@ def simulate(scn: Scenario, problem=None, stepper=None, on_step=None,
             flush()
 
     if stepper.state.steps == 0:
-        emit(dict(time=stepper.state.t, strain=stepper.state.t * g, dt=0.0, newton_its=0,
-                  **problem.series_row()), None)
+        t = stepper.state.t
+        emit({c: np.array([v]) for c, v in dict(time=t, strain=t * g, dt=0.0, newton_its=0,
+                                                **problem.series_row()).items()}, [None])
     try:
         stepper.run(scn.loading.end_strain / g,
                     milestones=[s / g for s in milestone_strains(scn)],
@@ -141,7 +147,7 @@ def simulate(scn: Scenario, problem=None, stepper=None, on_step=None,
     finally:
         if progress is not None:
             progress.close()
-    return {c: np.asarray(v) for c, v in series.items()}, stepper
+    return {c: np.concatenate(v) if v else np.empty(0) for c, v in series.items()}, stepper
 
 
 def run(scn, out=None, overrides=None, force=False, quiet=False, comm=None) -> RunResult:
