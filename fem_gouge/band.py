@@ -288,9 +288,14 @@ class BandProblem:
         dt, h, s, U, base = (np.array(c) for c in zip(*self._log))
         self._log = []
         n = self._n_q
-        chi, a = self._nodal(U)
+        # gdot_pl at the owned and the ghost nodes: the plastic strain field is sampled at
+        # both (2-D mid-line); only the owned ones enter the means and the rows
+        chi_all = U[:, self._chi_index]
+        a_all = U[:, self._chi_index + 1] if self.forms.evolve_a else self.P.a0
+        g_all = laws.gdot_pl(self.P, s[:, None], chi_all, a_all)
+        chi, g = chi_all[:, :n], g_all[:, :n]
+        a = a_all[:, :n] if self.forms.evolve_a else a_all
         chi_b, a_b = self._nodal(base)
-        g = laws.gdot_pl(self.P, s[:, None], chi, a)
         adot = (a - a_b) / h[:, None] if self.forms.evolve_a else 0.0
         rates = local_rates(self.P, s[:, None], chi, a, (chi - chi_b) / h[:, None], adot,
                             gdot_pl=g)
@@ -298,7 +303,7 @@ class BandProblem:
                                              rates.values()]))
         totals = self.energy.add_steps(dt, dict(zip(rates, means)))
         ps = self._values["plastic_strain"]
-        ps[:n] = np.cumsum(np.vstack([ps[:n], dt[:, None] * g]), axis=0)[-1]
+        ps[:] = np.cumsum(np.vstack([ps, dt[:, None] * g_all]), axis=0)[-1]
         self._update_fields()
         rows = self._state_rows(s, U, totals, chi=chi, a=a, g=g)
         self._rows.append(rows)
