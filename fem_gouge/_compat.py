@@ -77,6 +77,13 @@ def constant_value(c) -> float:
     return float(c.value)
 
 
+def constant_array(c) -> np.ndarray:
+    """The 0-d array holding the value of Constant c (its storage, not a copy): reading and
+    writing it is what constant_value and set_constant do, without their per-call cost.  Valid
+    while c lives."""
+    return c.value
+
+
 def block_size(V) -> int:
     return V.dofmap.index_map_bs
 
@@ -176,14 +183,20 @@ def create_vector(L) -> PETSc.Vec:
 
 
 def assemble_vector_into(b: PETSc.Vec, L):
-    """b <- assembled L, owned entries complete (ghost contributions added to their owners)."""
+    """b <- assembled L, owned entries complete (ghost contributions added to their owners).
+    On one rank b has no ghosts: its array is its local form, and there is nothing to add."""
+    if b.comm.size == 1:
+        _assemble_vector_array(b.array_w, L)
+        return
     with b.localForm() as b_local:
-        array = b_local.array_w
-        array.fill(0.0)
-        _cpp.fem.assemble_vector(array, L, _cpp.fem.pack_constants(L),
-                                 _cpp.fem.pack_coefficients(L))
-    if b.comm.size > 1:
-        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        _assemble_vector_array(b_local.array_w, L)
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+
+def _assemble_vector_array(array: np.ndarray, L):
+    """array (owned and ghost entries) <- the local contributions to L."""
+    array.fill(0.0)
+    _cpp.fem.assemble_vector(array, L, _cpp.fem.pack_constants(L), _cpp.fem.pack_coefficients(L))
 
 
 def create_matrix(a) -> PETSc.Mat:

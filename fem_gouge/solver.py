@@ -61,6 +61,7 @@ trial points with chi <= 0 or a <= 0 (reachable only through 'bt' or user option
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,6 +72,7 @@ from . import _compat
 from .params import ParameterError
 
 KRYLOV_RTOL = 1e-9   # relative residual reduction of one Krylov solve
+_REASON = PETSc.SNES.ConvergedReason
 
 
 @dataclass(frozen=True)
@@ -105,6 +107,9 @@ class BorderedSolver:
         self.bs = _compat.block_size(V)
         self._u_values = _compat.values(fm.u)    # the local array of forms.u (fixed)
         self.n_f = _compat.owned_nodes(V) * self.bs
+        self._u_owned = self._u_values[:self.n_f]
+        # the storage of forms.s and forms.dt, read and written in every callback
+        self._s_value, self._dt_value = _compat.constant_array(fm.s), _compat.constant_array(fm.dt)
         self.N_f = _compat.global_nodes(V) * self.bs
         self.f0 = _compat.node_range(V)[0] * self.bs
         self.has_s = fm.evolve_s
@@ -134,6 +139,13 @@ class BorderedSolver:
                                        [sc.s] * self.n_s])
         self.r_unit = np.concatenate([1.0 / (self.w * self.x_scale[:self.n_f]),
                                       [1.0 / sc.s] * self.n_s])   # times dt at evaluation
+        self._x_scale_f = self.x_scale[:self.n_f]
+        # dt * r_unit for the dt of _row_scale_dt (dt changes between solves only)
+        self._row_scale = np.empty(self.n_loc)
+        self._row_scale_f = self._row_scale[:self.n_f]
+        self._row_scale_dt = None
+        self._trial_fields = np.empty(self.n_f)   # x - y in the positivity pre-check
+        self._dy = np.empty(self.n_loc)           # the update in physical units
 
         # PETSc objects
         self.x = PETSc.Vec().createMPI((self.n_loc, self.N), comm=self.comm)
@@ -142,6 +154,7 @@ class BorderedSolver:
         self._global_col_scale = np.tile(comp_scale, self.N_f // self.bs)   # of the s row
         self._jacobian_mode = "every"        # 'every' iteration, 'fresh' at the first, 'kept'
         self._newton, self._newton_it, self._verdict = None, 0, None
+        self._convergence_test = None        # (test, max_it) last set on the SNES
         self._K = np.zeros_like(self._vals)  # the kept rate Jacobian K (CSR values of M)
         self._K_h, self._K_valid = None, False
         self.snes = self._make_snes()
@@ -190,29 +203,30 @@ class BorderedSolver:
             self._counts = self.comm.allgather(self.n_f)
 
     # --- state <-> Newton vector ----------------------------------------------------------------
-    def pack(self) -> np.ndarray:
-        """The current fields (and s) as the local part of the dimensionless Newton vector."""
-        u = self._u_values[:self.n_f]
-        parts = [u]
+    def pack(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The current fields (and s) as the local part of the dimensionless Newton vector
+        (written into `out` if given)."""
+        if out is None:
+            out = np.empty(self.n_loc)
+        np.divide(self._u_owned, self._x_scale_f, out=out[:self.n_f])
         if self.n_s:
-            parts.append([_compat.constant_value(self.forms.s)])
-        return np.concatenate(parts) / self.x_scale
+            out[self.n_f] = float(self._s_value) / self.x_scale[self.n_f]
+        return out
 
     def unpack(self, x: PETSc.Vec) -> bool:
         """Set fields and s from the dimensionless Newton vector; False if chi <= 0 or a <= 0
         anywhere (collective)."""
-        xa = x.array_r * self.x_scale
-        fields = xa[:self.n_f]
-        self._u_values[:self.n_f] = fields
+        xa = x.array_r
+        fields = np.multiply(xa[:self.n_f], self._x_scale_f, out=self._u_owned)
         bad = not fields.min(initial=np.inf) > 0.0
         if self.size > 1:
             _compat.scatter_forward(self.forms.u)
-            s = xa[self.n_f] if self.n_s else None
+            s = xa[self.n_f] * self.x_scale[self.n_f] if self.n_s else None
             if self.has_s:
-                _compat.set_constant(self.forms.s, self.comm.bcast(s, root=self.owner))
+                self._s_value[()] = self.comm.bcast(s, root=self.owner)
             bad = self.comm.allreduce(bad, op=MPI.LOR)
         elif self.has_s:
-            _compat.set_constant(self.forms.s, xa[self.n_f])
+            self._s_value[()] = xa[self.n_f] * self.x_scale[self.n_f]
         return not bad
 
     def _sum(self, local: float) -> float:
@@ -232,23 +246,31 @@ class BorderedSolver:
             r.set(0.0)       # SNES stops now and never reads this residual
             return
         _compat.assemble_vector_into(self.b_F, self.F_c)
-        dt = _compat.constant_value(self.forms.dt)
-        out = np.empty(self.n_loc)
-        out[:self.n_f] = self.b_F.array_r[:self.n_f]
+        row_scale = self._row_scale_for(float(self._dt_value))
+        ra = r.array
+        np.multiply(self._row_scale_f, self.b_F.array_r[:self.n_f], out=ra[:self.n_f])
         if self.has_s:
             mean = self._mean()
             if self.n_s:
-                out[self.n_f] = self.forms.s_residual(mean, _compat.constant_value(self.forms.s))
-        r.array[:] = dt * self.r_unit * out
+                ra[self.n_f] = row_scale[self.n_f] * self.forms.s_residual(
+                    mean, float(self._s_value))
+
+    def _row_scale_for(self, dt: float) -> np.ndarray:
+        """dt * r_unit (kept while dt stays the same)."""
+        if dt != self._row_scale_dt:
+            np.multiply(dt, self.r_unit, out=self._row_scale)
+            self._row_scale_dt = dt
+        return self._row_scale
 
     def jacobian(self, snes, x, J, P):
         if self._jacobian_mode == "kept":
             return                           # M is I - h K for this h already (see solve)
         self.unpack(x)
-        dt = _compat.constant_value(self.forms.dt)
+        dt = float(self._dt_value)
         _compat.assemble_matrix_into(self.A_ff, self.J_c)
         _, _, av = self.A_ff.getValuesCSR()
-        row_scale = dt * self.r_unit[:self.n_f]
+        self._row_scale_for(dt)
+        row_scale = self._row_scale_f
         vals = self._vals
         vals[self._pos_ff] = row_scale[self._rows_of_entry] * av * self._ff_col_scale
         if self.has_s:
@@ -268,8 +290,8 @@ class BorderedSolver:
                 J_ss = 1.0 / dt - k * G_ds
                 srow = np.concatenate([row * col_scale, [J_ss * sc]]) * dt / sc
                 vals[len(vals) - self.N:] = srow
-        self._K[:] = (self._identity - vals) / dt       # keep K = (I - J)/h for later steps
-        self._K_h, self._K_valid = dt, True
+        np.divide(np.subtract(self._identity, vals, out=self._K), dt, out=self._K)
+        self._K_h, self._K_valid = dt, True      # keep K = (I - J)/h for later steps
         self.jacobian_evaluations += 1
         if self._jacobian_mode == "fresh":
             self._jacobian_mode = "kept"
@@ -362,17 +384,18 @@ class BorderedSolver:
         """Halve the Newton step (PETSc: x_new = x - lambda y) until chi, a > 0 everywhere."""
         xa, ya = x.array_r[:self.n_f], y.array_r[:self.n_f]
         lam = 1.0
-        if not (xa - ya).min(initial=np.inf) > 0.0:
+        if not np.subtract(xa, ya, out=self._trial_fields).min(initial=np.inf) > 0.0:
             while lam > 1e-4 and np.any(xa - lam * ya <= 0.0):
                 lam *= 0.5
         if self.size > 1:
             lam = self.comm.allreduce(lam, op=MPI.MIN)
         if lam < 1.0:
             y.scale(lam)
-        self.damped_steps += lam < 1.0
+            self.damped_steps += 1
         if self._newton is not None:        # the NewtonTest, on the update about to be applied
             self._newton_it += 1
-            self._verdict = self._newton.check(self._newton_it, y.array_r * self.x_scale)
+            self._verdict = self._newton.check(
+                self._newton_it, np.multiply(y.array_r, self.x_scale, out=self._dy))
 
     # --- one step ------------------------------------------------------------------------------
     def solve(self, newton=None, jacobian: str = "every"):
@@ -383,19 +406,14 @@ class BorderedSolver:
         iteration).  Returns (converged, iterations, reason text)."""
         if jacobian not in ("kept", "fresh", "every"):
             raise ValueError(f"jacobian = {jacobian!r}: expected 'kept', 'fresh' or 'every'")
-        self.x.array[:] = self.pack()
+        self.pack(out=self.x.array)
         self._newton, self._newton_it, self._verdict = newton, 0, None
-        if newton is None:
-            self.snes.setConvergenceTest("default")
-            self.snes.setTolerances(max_it=self.options.max_it)
-        else:
-            self.snes.setConvergenceTest(self._newton_converged)
-            self.snes.setTolerances(max_it=newton.max_it)
+        self._set_convergence_test(newton)
         if jacobian == "kept" and not self._K_valid:
             jacobian = "fresh"
         self._jacobian_mode = jacobian
         if jacobian == "kept":
-            self._matrix_for_kept_jacobian(_compat.constant_value(self.forms.dt))
+            self._matrix_for_kept_jacobian(float(self._dt_value))
         try:
             self.snes.solve(None, self.x)
         except PETSc.Error as exc:
@@ -412,19 +430,26 @@ class BorderedSolver:
             return False, its, f"Newton did not converge (SNES reason {_reason_name(reason)})"
         return True, its, ""
 
+    def _set_convergence_test(self, newton):
+        """The SNES convergence test and max_it for `newton` (set only when they change)."""
+        test = ("default", self.options.max_it) if newton is None else ("newton", newton.max_it)
+        if test != self._convergence_test:
+            self.snes.setConvergenceTest("default" if newton is None else self._newton_converged)
+            self.snes.setTolerances(max_it=test[1])
+            self._convergence_test = test
+
     def _newton_converged(self, snes, it, norms):
         """SNES convergence test: the NewtonTest on the update (in physical units)."""
-        fnorm = norms[2]
-        if not np.isfinite(fnorm):
-            return PETSc.SNES.ConvergedReason.DIVERGED_FNORM_NAN
+        if not math.isfinite(norms[2]):      # the residual norm
+            return _REASON.DIVERGED_FNORM_NAN
         if it == 0:
-            return PETSc.SNES.ConvergedReason.ITERATING
+            return _REASON.ITERATING
         verdict = self._verdict              # decided in the pre-check on this iteration's update
         if verdict == self._newton.CONVERGED:
-            return PETSc.SNES.ConvergedReason.CONVERGED_SNORM_RELATIVE
+            return _REASON.CONVERGED_SNORM_RELATIVE
         if verdict == self._newton.DIVERGED:
-            return PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT
-        return PETSc.SNES.ConvergedReason.ITERATING
+            return _REASON.DIVERGED_MAX_IT
+        return _REASON.ITERATING
 
     def index_sets(self):
         """(fields, s) PETSc index sets of the Newton vector: the PCFIELDSPLIT split of

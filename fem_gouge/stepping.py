@@ -60,6 +60,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
+from operator import truediv
 
 import numpy as np
 
@@ -212,11 +213,14 @@ class AdaptiveStepper:
             st.D[0] = u0
             st.D[1] = st.h * self.problem.rate()
         self._alpha, self._error_const = self.options.coefficients()
+        self._newton_tol = self.options.newton_tol
         blocks = getattr(self.problem, "error_blocks", None)
         self._blocks = blocks() if blocks is not None else None
         if self._blocks is not None:
             n = self.state.D.shape[1]
-            self._block_sizes = np.array([max(len(range(n)[b]), 1) for b in self._blocks])
+            self._ratio = np.empty(n)        # e / scale of _norm, and views of its blocks
+            self._ratio_blocks = [self._ratio[b] for b in self._blocks]
+            self._block_sizes = [max(len(range(n)[b]), 1) for b in self._blocks]
         comm = getattr(self.problem, "comm", None)
         self._comm = comm if comm is not None and comm.size > 1 else None
 
@@ -224,16 +228,17 @@ class AdaptiveStepper:
     def _norm(self, e, scale) -> float:
         """max |e_i|/scale_i, or with error blocks the worst block's root mean square
         (collective)."""
-        ratio = e / scale
         if self._blocks is None:
+            ratio = e / scale
             local = float(np.max(np.abs(ratio))) if ratio.size else 0.0
             if self._comm is not None:
                 from mpi4py import MPI
                 return self._comm.allreduce(local, op=MPI.MAX)
             return local
-        sums = [ratio[b] @ ratio[b] for b in self._blocks]
+        np.divide(e, scale, out=self._ratio)
+        sums = [r @ r for r in self._ratio_blocks]
         if self._comm is None:
-            return math.sqrt(max(x / n for x, n in zip(sums, self._block_sizes)))
+            return math.sqrt(max(map(truediv, sums, self._block_sizes)))
         local = np.concatenate([sums, self._block_sizes])
         total = self._comm.allreduce(local)
         k = len(sums)
@@ -259,7 +264,7 @@ class AdaptiveStepper:
         psi = GAMMA[1:order + 1] @ D[1:order + 1] / self._alpha[order]
         scale = self._tolerance() * self.problem.magnitude(u_pred)
         patient = jacobian == "every"
-        test = NewtonTest(lambda dy: self._norm(dy, scale), opt.newton_tol,
+        test = NewtonTest(lambda dy: self._norm(dy, scale), self._newton_tol,
                           opt.newton_max_it if patient or opt.fixed else NEWTON_MAX_IT,
                           rate=st.newton_rate if jacobian == "kept" else 1.0, patient=patient)
         ok, its, reason = self.problem.try_step(st.t, h / self._alpha[order], base=u_pred - psi,
