@@ -77,6 +77,7 @@ KAPPA_NDF = np.array([0.0, 0.0, -1.0 / 9.0, -0.0823, -0.0415, 0.0, 0.0])
 METHODS = {"ndf": (5, KAPPA_NDF), "bdf": (5, np.zeros(7)), "bdf2": (2, np.zeros(7)),
            "euler": (1, np.zeros(7))}    # method -> (highest order, kappa per order)
 NEWTON_MAX_IT = 4                                # adaptive steps: iterations before giving up
+NEWTON_TOL_FACTOR = 5.0                          # see StepperOptions.newton_tol
 
 
 @dataclass
@@ -107,12 +108,16 @@ class StepperOptions:
 
     @property
     def newton_tol(self) -> float:
-        """Newton tolerance in units of the error norm: SciPy's BDF choice, between 10 eps/rtol
-        and 0.03; with fixed steps the norm is scaled by newton_rtol instead of rtol, and the
-        tolerance is 1."""
+        """Newton tolerance in units of the error norm: SciPy's BDF (and RADAU5's) form
+        max(10 eps/rtol, min(c, f sqrt(rtol))) with f = NEWTON_TOL_FACTOR and the cap c = 0.1 of
+        CVODE's nonlinear tolerance instead of SciPy's f = 1, c = 0.03 (0.07 instead of 0.014 at
+        rtol 2e-4: 10-20 % fewer Newton iterations, the same errors at every rtol of the
+        work-precision ladder, benchmarks/README.md); with fixed steps the norm is scaled by
+        newton_rtol instead of rtol, and the tolerance is 1."""
         if self.fixed:
             return 1.0
-        return max(10 * np.finfo(float).eps / self.rtol, min(0.03, self.rtol ** 0.5))
+        return max(10 * np.finfo(float).eps / self.rtol,
+                   min(0.1, NEWTON_TOL_FACTOR * self.rtol ** 0.5))
 
 
 @dataclass

@@ -1,6 +1,9 @@
 """The same 2-D layer run (unstructured triangles, seeded random perturbation) on 1 and 2 ranks:
 the initial state node by node (the random field is rank-count independent, to rounding), the
-series, the mid-line profiles and the stress history agree to 1e-8 relative."""
+series, the mid-line profiles and the stress history agree to 1e-8 relative.  Fixed BDF2 steps
+with Newton to newton_rtol: an adaptive run's simplified Newton stops at 7 % of the local error
+tolerance, where the partitions' different LU round-off can flip an accept or order decision,
+after which the two runs agree only to the time tolerance."""
 import textwrap
 
 import numpy as np
@@ -18,7 +21,8 @@ SCRIPT = textwrap.dedent('''
 
     out, solver = sys.argv[1], sys.argv[2]
     scn = scenario.load("layer-2d").with_options(
-        W=0.3, nx=0, h_min=2.5e-2, h_max=8e-2, rtol=1e-4, end_strain=0.17, linear_solver=solver,
+        W=0.3, nx=0, h_min=2.5e-2, h_max=8e-2, end_strain=0.17, linear_solver=solver,
+        fixed_dt=True, integrator="bdf2", dt_initial_strain=2.5e-4,
         perturbation="random", amplitude=0.3, correlation_length=0.1, seed=3)
     prob = BandProblem(scn, comm=MPI.COMM_WORLD)
     n = _compat.owned_nodes(prob.forms.V)
