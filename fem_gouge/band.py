@@ -80,6 +80,7 @@ class BandProblem:
         _compat.set_constant(fm.s_n, scn.loading.s_init)
         self._u_acc = u.copy()               # accepted state: all local entries incl. ghosts
         self._s_acc = float(scn.loading.s_init)
+        self._set_a_cap()
         self.t = 0.0
         self._trial = None                   # (t_new, dt) of the last successful try_step
         self.energy = EnergyBudget()
@@ -191,18 +192,25 @@ class BandProblem:
         self._trial = t
         return True, its, ""
 
+    def _set_a_cap(self):
+        """The largest admissible a of a trial state: the accepted a plus round-off."""
+        if self.forms.evolve_a:
+            self._a_cap = self._u_acc[1:self.n_f:self.bs] * (1 + A_ROUNDOFF)
+
     def _check_trial(self) -> str:
         """'' if the trial state is admissible, else why not (collective)."""
         fm = self.forms
         u = self._u_values[:self.n_f]
-        u_old = self._u_acc[:self.n_f]
         s = _compat.constant_value(fm.s)
+        if self.comm.size == 1 and u.size and u.min() > 0 and u.max() < math.inf \
+                and math.isfinite(s) and not (fm.evolve_a and (u[1::self.bs] > self._a_cap).any()):
+            return ""                  # the usual case, in a few array passes
         flags = [not (np.isfinite(u.sum()) and math.isfinite(s)),
                  not u[0::self.bs].min(initial=np.inf) > 0]
         if fm.evolve_a:
-            a, a_old = u[1::self.bs], u_old[1::self.bs]
+            a = u[1::self.bs]
             flags += [not a.min(initial=np.inf) > 0,
-                      bool((a - a_old * (1 + A_ROUNDOFF)).max(initial=-np.inf) > 0)]
+                      bool((a - self._a_cap).max(initial=-np.inf) > 0)]
         else:
             flags += [False, False]
         if self.comm.size > 1:
@@ -222,6 +230,7 @@ class BandProblem:
             raise RuntimeError("accept() without a successful try_step()")
         self._u_acc = self._u_values.copy()
         self._s_acc = _compat.constant_value(self.forms.s)
+        self._set_a_cap()
         self._log.append((dt, _compat.constant_value(self.forms.dt), self._s_acc,
                           self._u_acc, self._un_values.copy()))
         self.t += dt
@@ -241,6 +250,7 @@ class BandProblem:
         """Continue from checkpoint_state() of a run on the same mesh and number of ranks."""
         self._u_acc = np.array(data["u"], dtype=float)
         self._s_acc, self.t = float(data["s"]), float(data["t"])
+        self._set_a_cap()
         self.energy.restore_state(data)
         self.solver.restore_jacobian_state(data)
         self._restore()

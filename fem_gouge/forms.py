@@ -57,7 +57,8 @@ def chi_rate_strong(P: Params, s, chi, a):
     g = laws.gdot_pl(P, s, chi, a)
     rate = laws.chi_source(P, s, chi, a)
     if P.D0 > 0:
-        rate = rate + g / a**3 * ufl.div(laws.diffusivity_chi(P, a) * ufl.grad(a**3 * chi))
+        a3 = a * a * a
+        rate = rate + g / a3 * ufl.div(laws.diffusivity_chi(P, a) * ufl.grad(a3 * chi))
     return rate
 
 
@@ -134,8 +135,9 @@ class BandForms:
             lumped = lumped + ((a - a_n) / dt - laws.a_rate(P, S, chi, a)) * v_a
         diffusion = None
         if P.D0 > 0:
-            diffusion = ufl.dot(laws.diffusivity_chi(P, a) * ufl.grad(a**3 * chi),
-                                ufl.grad(g * v_chi / a**3))
+            a3 = a * a * a           # products, not a**3: the kernels then call pow() nowhere
+            diffusion = ufl.dot(laws.diffusivity_chi(P, a) * ufl.grad(a3 * chi),
+                                ufl.grad(g * v_chi / a3))
         F = lumped * self.dx_v
         if diffusion is not None:
             F = F + diffusion * self.dx_d
