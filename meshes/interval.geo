@@ -31,3 +31,6 @@ Background Field = 2;
 Mesh.MeshSizeExtendFromBoundary = 0;
 Mesh.MeshSizeFromPoints = 0;
 Mesh.MeshSizeFromCurvature = 0;
+// the size field's integral along curves to 1e-6 (default 1e-9): nodes move by < 1e-4 h_min,
+// 1-D meshing takes a tenth of the time
+Mesh.LcIntegrationPrecision = 1e-6;
