@@ -38,8 +38,10 @@ The BDF of order k with constant step h, written with the backward differences D
 gamma_j = sum_{i<=j} 1/i.  The local error is e = (u - u_pred) / (k + 1); the step is accepted
 when its scaled norm |e_i| / (rtol max(magnitude(u_n), magnitude(u))_i) is <= 1.  A step size
 change rescales D (the interpolating polynomial is kept, `change_D`), so the step is changed only
-every k + 1 steps, or when a step is rejected or must land on an output time; the order moves by
-at most one after k + 1 equal steps, to the neighbour order that allows the largest next step.
+every k + 1 steps, or when a step is rejected (then by safety_rejected x the estimate, so that the
+k + 1 steps before the next change are unlikely to fail) or must land on an output time; the
+order moves by at most one after k + 1 equal steps, to the neighbour order that allows the
+largest next step.
 Newton stops when the update, times the convergence rate, is below newton_tol in the same scaled
 norm (NewtonTest), or fails when it converges too slowly; then a fresh Jacobian is tried, then
 full Newton from the accepted state, then the step is halved.  A result the problem rejects as unphysical (chi <= 0, a increasing)
@@ -91,6 +93,10 @@ class StepperOptions:
     shrink_min: float = 0.2       # smallest factor after an error rejection
     shrink_newton: float = 0.5    # factor after a failed Newton solve
     safety: float = 0.9
+    # extra factor on the step after an error rejection: the retried step and the k + 1 equal
+    # steps after it then rarely fail again (measured in benchmarks/README.md: at the same errors
+    # ~30 % fewer rejections and ~8 % less time than 1, as SciPy's BDF has it)
+    safety_rejected: float = 0.6
     fixed: bool = False           # constant dt = min(dt_initial, dt_max), no error control
     newton_rtol: float = 1e-10    # fixed steps: Newton's relative accuracy
     newton_max_it: int = 30       # fixed steps: Newton iteration limit
@@ -325,7 +331,8 @@ class AdaptiveStepper:
             err = 0.0 if opt.fixed else self._norm(self._error_const[order] * d, scale)
             if err > 1.0:
                 st.rejected += 1
-                self._set_h(h * max(opt.shrink_min, safety * err ** (-1.0 / (order + 1))))
+                self._set_h(h * max(opt.shrink_min, opt.safety_rejected * safety
+                                    * err ** (-1.0 / (order + 1))))
                 landing_from = None
                 continue
             break

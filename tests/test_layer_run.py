@@ -69,8 +69,11 @@ def test_x_independent_layer_reproduces_the_band(band, cell_type, rtol):
 
 
 def test_krylov_reproduces_lu_on_a_perturbed_layer():
+    # fixed steps with Newton to 1e-10, as above: an adaptive run's simplified Newton stops at a
+    # fraction of the local error tolerance, and the two linear solvers' different rounding
+    # then reaches the series (1.2e-7 in the comminuted width, measured)
     kw = dict(W=0.2, nx=6, cell_type="triangle", perturbation="cosine", amplitude=0.5,
-              wavenumber=2 * np.pi / 0.2)
+              wavenumber=2 * np.pi / 0.2, **FIXED)
     s_lu, p_lu, prob_lu = run(coarse("layer", **kw))
     s_kr, p_kr, prob_kr = run(coarse("layer", linear_solver="krylov", **kw))
     assert_series_close(s_lu, s_kr, 1e-7)
