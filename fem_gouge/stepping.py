@@ -76,10 +76,10 @@ GAMMA = np.concatenate([[0.0], np.cumsum(1.0 / np.arange(1, MAX_ORDER + 1))])
 # Klopfenstein-Shampine NDF coefficients (Shampine & Reichelt 1997; ode15s, SciPy) for orders 2-4;
 # order 1 keeps kappa = 0 (backward Euler: chi > 0 and a non-increasing), order 5 is the BDF
 KAPPA_NDF = np.array([0.0, 0.0, -1.0 / 9.0, -0.0823, -0.0415, 0.0, 0.0])
-METHODS = {"ndf": (5, KAPPA_NDF), "bdf": (5, np.zeros(7)), "bdf2": (2, np.zeros(7)),
-           "euler": (1, np.zeros(7))}    # method -> (highest order, kappa per order)
+# method -> (highest order, kappa per order, (factor, cap) of StepperOptions.newton_tol)
+METHODS = {"ndf": (5, KAPPA_NDF, (5.0, 0.1)), "bdf": (5, np.zeros(7), (5.0, 0.1)),
+           "bdf2": (2, np.zeros(7), (1.0, 0.03)), "euler": (1, np.zeros(7), (1.0, 0.03))}
 NEWTON_MAX_IT = 4                                # adaptive steps: iterations before giving up
-NEWTON_TOL_FACTOR = 5.0                          # see StepperOptions.newton_tol
 
 
 @dataclass
@@ -115,15 +115,17 @@ class StepperOptions:
     @property
     def newton_tol(self) -> float:
         """Newton tolerance in units of the error norm: SciPy's BDF (and RADAU5's) form
-        max(10 eps/rtol, min(c, f sqrt(rtol))) with f = NEWTON_TOL_FACTOR and the cap c = 0.1 of
-        CVODE's nonlinear tolerance instead of SciPy's f = 1, c = 0.03 (0.07 instead of 0.014 at
+        max(10 eps/rtol, min(c, f sqrt(rtol))), c = 0.03 for f = 1 as SciPy has it.  The
+        variable-order methods use f = 5 with CVODE's cap c = 0.1 (0.07 instead of 0.014 at
         rtol 2e-4: 10-20 % fewer Newton iterations, the same errors at every rtol of the
-        work-precision ladder, benchmarks/README.md); with fixed steps the norm is scaled by
+        work-precision ladder); backward Euler and BDF2 keep SciPy's, since their cruder
+        predictor makes an early stop pollute the error estimate (euler at rtol 1e-4: 4x the
+        steps with f = 5; benchmarks/README.md).  With fixed steps the norm is scaled by
         newton_rtol instead of rtol, and the tolerance is 1."""
         if self.fixed:
             return 1.0
-        return max(10 * np.finfo(float).eps / self.rtol,
-                   min(0.1, NEWTON_TOL_FACTOR * self.rtol ** 0.5))
+        factor, cap = METHODS[self.method][2]
+        return max(10 * np.finfo(float).eps / self.rtol, min(cap, factor * self.rtol ** 0.5))
 
 
 @dataclass
