@@ -60,9 +60,10 @@ END_STRAIN = 0.5
 CHECK_STRAINS = (0.2, 0.3, 0.5)
 WIDTH_STRAIN = 0.3
 ACCURACY = {"err_s": 1e-3, "err_a@0.3": 1e-2}   # the accuracy the default must reach
+DEFAULT_MARGIN = 0.8     # the scenario defaults: the cheapest setting within 0.8 x ACCURACY
 
 MESHES = [(3.2e-2, 0.32), (1.6e-2, 0.16), (8e-3, 8e-2), (2e-3, 2e-2)]
-RTOLS = (5e-4, 2e-4, 1e-4, 3e-5, 1e-5)
+RTOLS = (5e-4, 4e-4, 3e-4, 2e-4, 1e-4, 3e-5, 1e-5)
 OTHER_INTEGRATORS = [("bdf", (1.6e-2, 0.16), rt) for rt in (2e-4, 1e-4)] \
     + [("bdf2", (1.6e-2, 0.16), rt) for rt in (1e-4, 3e-5, 1e-5)] \
     + [("euler", (1.6e-2, 0.16), rt) for rt in (1e-4, 3e-5)]
@@ -95,8 +96,9 @@ def errors(strain, stress, values: dict, truth) -> dict:
     return out
 
 
-def meets(row: dict, accuracy=ACCURACY) -> bool:
-    return all(row[k] <= v for k, v in accuracy.items())
+def meets(row: dict, accuracy=ACCURACY, margin: float = 1.0) -> bool:
+    """Within margin x the accuracy target in every measure."""
+    return all(row[k] <= margin * v for k, v in accuracy.items())
 
 
 def _wanted():
@@ -242,8 +244,9 @@ def default_memory(name="disorder-limited") -> dict:
 
 
 # --- the study -----------------------------------------------------------------------------------
-def cheapest(rows, solver, time_key):
-    ok = [r for r in rows if r.get("solver") == solver and "err_s" in r and meets(r)]
+def cheapest(rows, solver, time_key, margin: float = 1.0):
+    ok = [r for r in rows if r.get("solver") == solver and "err_s" in r and meets(r, margin=margin)
+          and not r.get("default")]
     return min(ok, key=lambda r: r[time_key]) if ok else None
 
 
@@ -281,17 +284,20 @@ def study(names, repeats, log) -> dict:
                 f"err_s {rows[-1].get('err_s', float('nan')):.1e} "
                 f"err_a {rows[-1].get('err_a@0.3', float('nan')):.1e}")
         rich = richardson_fem(name, truth, log)
-        fem_best = cheapest(rows, "fem_gouge", "solve_s")
-        fv_best = cheapest(rows, "fv_reference", "solve_s")
-        comparison = {"fem_cheapest": _brief(fem_best), "fv_cheapest": _brief(fv_best),
+        fem_best = cheapest(rows, "fem_gouge", "total_s")
+        fem_margin = cheapest(rows, "fem_gouge", "total_s", margin=DEFAULT_MARGIN)
+        fv_best = cheapest(rows, "fv_reference", "total_s")
+        comparison = {"fem_cheapest": _brief(fem_best),
+                      f"fem_cheapest_within_{DEFAULT_MARGIN:g}_of_the_target": _brief(fem_margin),
+                      "fv_cheapest": _brief(fv_best),
                       "default_meets_accuracy": meets(default)}
-        fv_solve = fv_best["solve_s"] if fv_best else None
         if fv_best:
-            comparison["head_to_head"] = head_to_head(scn0, fv_best, truth, log)
-            comparison["default_solve_over_fv_solve"] = default["solve_s"] / fv_solve
+            h2h = comparison["head_to_head"] = head_to_head(scn0, fv_best, truth, log)
+            comparison["default_solve_over_fv_solve"] = default["solve_s"] / fv_best["solve_s"]
             comparison["default_total_over_fv_total"] = default["total_s"] / fv_best["total_s"]
-            comparison["target_met (<= 1/3)"] = bool(meets(default) and
-                                                     default["solve_s"] <= fv_solve / 3)
+            comparison["target_met (<= 1/3)"] = bool(
+                meets(default) and h2h["fem_over_fv_wall"] <= 1 / 3
+                and comparison["default_total_over_fv_total"] <= 1 / 3)
         result["scenarios"][name] = {"truth": truth_report, "runs": rows,
                                      "richardson_fem_time": rich, "equal_accuracy": comparison}
         log(f"  equal accuracy: {comparison}")
@@ -300,7 +306,7 @@ def study(names, repeats, log) -> dict:
     return result
 
 
-def head_to_head(scn, fv_best, truth, log, rounds: int = 5) -> dict:
+def head_to_head(scn, fv_best, truth, log, rounds: int = 7) -> dict:
     """The default FEM run and the cheapest FV setting that meets the accuracy, timed in
     alternation (rounds x each), so that a varying load on a shared machine hits both alike.
     Wall and CPU (process) time of the whole call: FEM build + simulate, FV solve_reference."""
@@ -426,13 +432,28 @@ def markdown_tables(result: dict) -> str:
                              f"{r['solve_s']:.2f} | {r['total_s'] - r['solve_s']:.2f} | "
                              f"nfev {r['nfev']} | | nlu {r['nlu']} | {errs} |")
         eq = sc["equal_accuracy"]
+        h2h = eq.get("head_to_head") or {}
+        setting = lambda b: ("-" if b is None else f"{b['h_min']:g}/{b['h_max']:g} "
+                             f"({b['cells']} cells), rtol {b['rtol']:g}" if "cells" in b
+                             else f"n = {b['n_cells']}, rtol {b['rtol']:g}")
+        cost = lambda b: "-" if b is None else (f"{b['total_s']:.3f} s, err_s {e(b['err_s'])}, "
+                                                f"err_a@0.3 {e(b['err_a@0.3'])}")
+        margin = next(v for k, v in eq.items() if k.startswith("fem_cheapest_within"))
         lines += ["", f"Equal accuracy (err_s <= {ACCURACY['err_s']:g}, err_a@0.3 <= "
-                      f"{ACCURACY['err_a@0.3']:g}): cheapest FEM {eq['fem_cheapest']}; cheapest FV "
-                      f"{eq['fv_cheapest']}; default / cheapest FV, solve time: "
-                      f"{eq.get('default_solve_over_fv_solve', float('nan')):.2f}, total: "
-                      f"{eq.get('default_total_over_fv_total', float('nan')):.2f}; target "
-                      f"(<= 1/3) met: {eq.get('target_met (<= 1/3)')}; head to head (alternating "
-                      f"runs): {eq.get('head_to_head')}.", ""]
+                      f"{ACCURACY['err_a@0.3']:g}; total = setup + solve, medians):", "",
+                  "| | setting | total time, errors |", "|---|---|---|",
+                  f"| cheapest FEM | {setting(eq['fem_cheapest'])} | {cost(eq['fem_cheapest'])} |",
+                  f"| cheapest FEM within {DEFAULT_MARGIN:g} x the target | {setting(margin)} | "
+                  f"{cost(margin)} |",
+                  f"| cheapest FV reference | {setting(eq['fv_cheapest'])} | "
+                  f"{cost(eq['fv_cheapest'])} |", "",
+                  f"Default / cheapest FV: solve {eq.get('default_solve_over_fv_solve', 0):.2f}, "
+                  f"total {eq.get('default_total_over_fv_total', 0):.2f}; head to head "
+                  f"({h2h.get('rounds')} alternating rounds, whole calls, medians): FEM "
+                  f"{h2h.get('fem_wall_s', 0):.3f} s, FV {h2h.get('fv_wall_s', 0):.3f} s, ratio "
+                  f"{h2h.get('fem_over_fv_wall', 0):.2f} (CPU {h2h.get('fem_over_fv_cpu', 0):.2f}); "
+                  f"target (default meets the accuracy, both ratios <= 1/3) met: "
+                  f"**{eq.get('target_met (<= 1/3)')}**.", ""]
     return "\n".join(lines)
 
 
