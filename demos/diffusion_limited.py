@@ -5,11 +5,14 @@ centre (chip = chibar/8, k = 10), with breakage (kappa0 = 0.1) and without (kapp
 the homogeneous runs.  With breakage the whole layer is comminuted, most at the centre, with no
 sharp edge; without it, the strain rate becomes uniform.
 
+The band runs use the figure mesh fem_gouge.studies.FIGURE_MESH (426 cells), not the scenario's
+cheaper default, so that the profiles are smooth.
+
     mpirun -n 2 .venv/bin/python demos/diffusion_limited.py
 """
-from fem_gouge.studies import breakage_comparison
+from fem_gouge.studies import FIGURE_MESH, breakage_comparison
 
 figure = breakage_comparison("diffusion-limited", "homogeneous-fast", "results/demos/diffusion_limited",
-                             title="diffusion-limited, $\\dot\\gamma$ = 10/s")
+                             overrides=FIGURE_MESH, title="diffusion-limited, $\\dot\\gamma$ = 10/s")
 if figure is not None:
     print(f"runs in results/demos/diffusion_limited/kappa0=*/, figure {figure}")

@@ -7,20 +7,24 @@ from . import plots
 from .runner import run
 
 BREAKAGE_CASES = {"with breakage": 0.1, "no breakage": 0.0}
+# the mesh of the figures: the band scenarios' default (32 cells) is the cheapest that gets the
+# stress and a(y=0) right, but draws the profiles in visible steps (docs/scenarios.md)
+FIGURE_MESH = {"h_min": 2e-3, "h_max": 2e-2}
 
 
 def breakage_comparison(band_scenario: str, homogeneous_scenario: str, out: Path, title: str,
-                        comm=None) -> Path | None:
-    """Run a band scenario and its homogeneous counterpart with and without breakage, as in
-    Fig. 2 and Figs. 5-10; write the runs to out/kappa0=<value>/ and the figure out/story.png.
-    Returns the figure's path on rank 0 (None elsewhere); prints the band's key numbers."""
+                        comm=None, overrides: dict | None = None) -> Path | None:
+    """Run a band scenario (with `overrides` of its options) and its homogeneous counterpart with
+    and without breakage, as in Fig. 2 and Figs. 5-10; write the runs to out/kappa0=<value>/ and
+    the figure out/story.png.  Returns the figure's path on rank 0 (None elsewhere); prints the
+    band's key numbers."""
     from mpi4py import MPI
     comm = comm or MPI.COMM_WORLD
     out = Path(out)
     band, homogeneous, profiles = {}, {}, {}
     for label, kappa0 in BREAKAGE_CASES.items():
-        result = run(band_scenario, out=out / f"kappa0={kappa0:g}", overrides={"kappa0": kappa0},
-                     force=True, comm=comm)
+        result = run(band_scenario, out=out / f"kappa0={kappa0:g}",
+                     overrides={**(overrides or {}), "kappa0": kappa0}, force=True, comm=comm)
         band[label] = result.series
         end = result.scenario.loading.end_strain
         homogeneous[label] = run(homogeneous_scenario, quiet=True,
