@@ -122,3 +122,16 @@ def test_step_floor_is_a_clear_error():
     with pytest.raises(StepSizeError, match="dt_min"):
         stepper.run(1.0)
     assert math.isfinite(prob.u[0])
+
+
+def test_newton_tolerance_per_method():
+    """SciPy's tolerance for backward Euler and BDF2; 5x (capped at CVODE's 0.1) for the
+    variable-order methods, whose work-precision study it shortens (benchmarks/README.md)."""
+    eps = np.finfo(float).eps
+    for method, factor, cap in (("euler", 1, 0.03), ("bdf2", 1, 0.03), ("bdf", 5, 0.1),
+                                ("ndf", 5, 0.1)):
+        for rtol in (1e-2, 2e-4, 1e-6, 1e-15):
+            expected = max(10 * eps / rtol, min(cap, factor * math.sqrt(rtol)))
+            assert StepperOptions(method=method, rtol=rtol).newton_tol == pytest.approx(expected)
+    assert StepperOptions(method="ndf", fixed=True).newton_tol == 1.0
+
