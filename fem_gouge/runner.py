@@ -8,7 +8,8 @@
 
 Where files go: a run writes into a staging directory `.<DIR>.partial` beside DIR and renames
 it to DIR when it ends.  A run that completes has summary status "complete".  One interrupted
-by Ctrl-C or SIGTERM stops after the step it is taking, closes its files, writes a checkpoint
+by Ctrl-C or SIGTERM stops at the end of the batch of steps it is in (BandProblem.series_batch,
+at most 64), closes its files, writes a checkpoint
 and becomes DIR with status "interrupted" (`fem-gouge resume DIR` continues it).  One that
 fails (bad input, a solver that cannot go on) leaves nothing.
 """
@@ -368,7 +369,7 @@ class _Stop(Exception):
 
 
 class _StopOnSignal:
-    """SIGINT and SIGTERM ask the run to stop after the step it is taking (agreed on by all
+    """SIGINT and SIGTERM ask the run to stop at the end of its batch of steps (agreed on by all
     ranks); a second signal stops at once."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
