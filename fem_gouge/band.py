@@ -105,14 +105,10 @@ class BandProblem:
         # vertex-rule weights int v_i dx_v of the owned nodes, in the order of Q
         self._w_q = self.solver.w[self._chi_index[:self._n_q]]
         self._midline = layer_mod.MidLine(self.mesh) if _compat.gdim(self.mesh) == 2 else None
-        self._update_fields()
-        # accepted steps whose outputs are not computed yet, and computed series rows not taken
-        # yet (see _sync); a 2-D layer samples its mid-line from the fields of one state
-        self._log, self._rows = [], []
+        # a 2-D layer samples its mid-line from the fields of one state: batches of one step
         self.series_batch = 1 if self._midline is not None else \
             int(np.clip(LOG_ENTRIES // (2 * u.size), 1, SERIES_BATCH))
-        self._current_row = self._state_rows(np.array([self._s_acc]), self._u_acc[None, :],
-                                             self.energy.as_dict())
+        self._reset_outputs()
         self.rejections = {}
 
     # --- stepping protocol ---------------------------------------------------------------------
@@ -168,7 +164,7 @@ class BandProblem:
         self._restore()
         self._load(fm.u_n, fm.s_n, None)
         _compat.set_constant(fm.dt, 1.0)
-        sol.x.array[:] = sol.pack()
+        sol.pack(out=sol.x.array)
         sol.residual(None, sol.x, sol.r)
         return -sol.r.array_r * sol.x_scale
 
@@ -202,9 +198,6 @@ class BandProblem:
         fm = self.forms
         u = self._u_values[:self.n_f]
         s = _compat.constant_value(fm.s)
-        if self.comm.size == 1 and u.size and u.min() > 0 and u.max() < math.inf \
-                and math.isfinite(s) and not (fm.evolve_a and (u[1::self.bs] > self._a_cap).any()):
-            return ""                  # the usual case, in a few array passes
         flags = [not (np.isfinite(u.sum()) and math.isfinite(s)),
                  not u[0::self.bs].min(initial=np.inf) > 0]
         if fm.evolve_a:
@@ -255,20 +248,11 @@ class BandProblem:
         self.solver.restore_jacobian_state(data)
         self._restore()
         self._load(self.forms.u_n, self.forms.s_n, None)
-        self._log, self._rows = [], []
-        self._update_fields()
+        self._reset_outputs()
         self._values["plastic_strain"][:] = data["plastic_strain"]
-        self._current_row = self._state_rows(np.array([self._s_acc]), self._u_acc[None, :],
-                                             self.energy.as_dict())
         self._trial = None
 
     # --- derived quantities ---------------------------------------------------------------------
-    def _nodal(self, u: np.ndarray):
-        """(chi, a) at the owned nodes of Q from a local array of V, or from local arrays in the
-        rows of u (a: a0 if not evolved)."""
-        idx = self._chi_index[:self._n_q]
-        return u[..., idx], (u[..., idx + 1] if self.forms.evolve_a else self.P.a0)
-
     def _domain_means(self, nodal) -> np.ndarray:
         """Domain means of nodal values (rows of nodal at the owned nodes of Q) by the vertex
         rule, sum_i w_i f_i / |Omega|: what assembling f dx_v gives, without the assembly
@@ -278,15 +262,39 @@ class BandProblem:
             local = self.comm.allreduce(local, op=MPI.SUM)
         return local / self.forms.volume
 
-    def _update_fields(self):
-        """chi, a, gdot_pl at the nodes of Q from the accepted state (eq:D_pl); Lambda, which
-        only the output needs, in output_fields."""
-        u, f = self._u_acc, self._values
-        chi = u[self._chi_index]
-        f["chi"][:] = chi
+    def _nodal(self, U):
+        """chi and a at all local nodes of Q (owned, then ghosts), one row per local array of V
+        in the rows of U (a: a0 if not evolved)."""
+        return U[:, self._chi_index], (U[:, self._chi_index + 1] if self.forms.evolve_a
+                                       else self.P.a0)
+
+    def _nodal_laws(self, s, U):
+        """chi, a and gdot_pl (eq:D_pl) at all local nodes of Q for the states in the rows of U
+        with stresses s."""
+        chi, a = self._nodal(U)
+        return chi, a, laws.gdot_pl(self.P, s[:, None], chi, a)
+
+    def _owned(self, *nodal):
+        """The owned-node columns of arrays from _nodal or _nodal_laws (a0 stays a number)."""
+        return tuple(v[:, :self._n_q] if np.ndim(v) else v for v in nodal)
+
+    def _set_fields(self, chi, a, g):
+        """chi, a, gdot_pl of the output fields from the last rows of _nodal_laws' arrays;
+        Lambda, which only the output needs, in output_fields."""
+        f = self._values
+        f["chi"][:] = chi[-1]
         if self.forms.evolve_a:
-            f["a"][:] = u[self._chi_index + 1]
-        f["gdot_pl"][:] = laws.gdot_pl(self.P, self._s_acc, chi, f["a"])
+            f["a"][:] = a[-1]
+        f["gdot_pl"][:] = g[-1]
+
+    def _reset_outputs(self):
+        """No logged steps or rows; fields and the current row from the accepted state (start,
+        restart)."""
+        self._log, self._rows = [], []
+        s = np.array([self._s_acc])
+        nodal = self._nodal_laws(s, self._u_acc[None, :])
+        self._set_fields(*nodal)
+        self._current_row = self._state_rows(s, *self._owned(*nodal), self.energy.as_dict())
 
     def _sync(self):
         """Bring the outputs up to date with the steps accepted since the last call: their
@@ -297,15 +305,11 @@ class BandProblem:
             return
         dt, h, s, U, base = (np.array(c) for c in zip(*self._log))
         self._log = []
-        n = self._n_q
         # gdot_pl at the owned and the ghost nodes: the plastic strain field is sampled at
         # both (2-D mid-line); only the owned ones enter the means and the rows
-        chi_all = U[:, self._chi_index]
-        a_all = U[:, self._chi_index + 1] if self.forms.evolve_a else self.P.a0
-        g_all = laws.gdot_pl(self.P, s[:, None], chi_all, a_all)
-        chi, g = chi_all[:, :n], g_all[:, :n]
-        a = a_all[:, :n] if self.forms.evolve_a else a_all
-        chi_b, a_b = self._nodal(base)
+        nodal = self._nodal_laws(s, U)
+        chi, a, g = self._owned(*nodal)
+        chi_b, a_b = self._owned(*self._nodal(base))
         adot = (a - a_b) / h[:, None] if self.forms.evolve_a else 0.0
         rates = local_rates(self.P, s[:, None], chi, a, (chi - chi_b) / h[:, None], adot,
                             gdot_pl=g)
@@ -313,16 +317,17 @@ class BandProblem:
                                              rates.values()]))
         totals = self.energy.add_steps(dt, dict(zip(rates, means)))
         ps = self._values["plastic_strain"]
-        ps[:] = np.cumsum(np.vstack([ps, dt[:, None] * g_all]), axis=0)[-1]
-        self._update_fields()
-        rows = self._state_rows(s, U, totals, chi=chi, a=a, g=g)
+        ps[:] = np.cumsum(np.vstack([ps, dt[:, None] * nodal[2]]), axis=0)[-1]
+        self._set_fields(*nodal)
+        rows = self._state_rows(s, chi, a, g, totals)
         self._rows.append(rows)
         self._current_row = {c: v[-1:] for c, v in rows.items()}
 
-    def _state_rows(self, s, U, energy_totals, chi=None, a=None, g=None) -> dict:
-        """The series columns (arrays over the rows of U: local states, s: their stresses) with
-        the given energy totals.  On a 2-D layer the values along the mid-line are those of the
-        output fields, so U must be the accepted state alone (series_batch = 1)."""
+    def _state_rows(self, s, chi, a, g, energy_totals) -> dict:
+        """The series columns (arrays over the states with stresses s and owned nodal values
+        chi, a, g in rows) with the given energy totals.  On a 2-D layer the values along the
+        mid-line are those of the output fields, so the rows must be the accepted state alone
+        (series_batch = 1)."""
         if self._midline is not None:
             line = self._midline.sample({k: self.fields[k] for k in ("chi", "a", "gdot_pl")})
             y = line["y"]
@@ -330,15 +335,8 @@ class BandProblem:
             chi_y, a_y, g_y = (line[k][None, :] for k in ("chi", "a", "gdot_pl"))
             mean_g = self._domain_means(self._values["gdot_pl"][:self._n_q][None, :])
         else:
-            if chi is None:
-                chi, a = self._nodal(U)
-                g = laws.gdot_pl(self.P, s[:, None], chi, a)
-            a = np.broadcast_to(a, chi.shape)
             y, i0, iL = self._y_sorted, self._i_center, self._i_edge
-            local = np.stack([chi, a, g])
-            allv = local if self.comm.size == 1 else np.concatenate(
-                self.comm.allgather(local), axis=2)
-            chi_y, a_y, g_y = allv[:, :, self._y_order]
+            chi_y, a_y, g_y = self._sorted_by_y(np.stack([chi, np.broadcast_to(a, chi.shape), g]))
             mean_g = self._domain_means(g)
         rows = dict(stress=np.asarray(s, dtype=float), chi_center=chi_y[:, i0],
                     a_center=a_y[:, i0], gdot_pl_center=g_y[:, i0], a_edge=a_y[:, iL],
@@ -380,11 +378,17 @@ class BandProblem:
         self._sync()
         if self._midline is not None:
             return self._midline.sample({n: self.fields[n] for n in names})
-        local = np.vstack([self._values[n][:self._n_q] for n in names])
-        allv = local if self.comm.size == 1 else np.hstack(self.comm.allgather(local))
+        allv = self._sorted_by_y(np.vstack([self._values[n][:self._n_q] for n in names]))
         out = {"y": self._y_sorted}
-        out.update({n: allv[i][self._y_order] for i, n in enumerate(names)})
+        out.update({n: allv[i] for i, n in enumerate(names)})
         return out
+
+    def _sorted_by_y(self, local: np.ndarray) -> np.ndarray:
+        """Arrays of owned nodal values (last axis) of every rank, in the order of _y_sorted
+        (collective)."""
+        allv = local if self.comm.size == 1 else np.concatenate(self.comm.allgather(local),
+                                                                 axis=-1)
+        return allv[..., self._y_order]
 
     def profile(self) -> dict:
         """y, chi, a, gdot_pl (and plastic_strain, Lambda) at the nodes, sorted by y (every rank)."""
