@@ -153,25 +153,26 @@ class StepInfo:
 
 
 @functools.lru_cache(maxsize=None)
-def _rescale_parts(order: int):
-    """(i, j) for i, j = 1..order, and U = R(1): the constant parts of R."""
-    i = np.arange(1.0, order + 1)[:, None]
-    j = np.arange(1.0, order + 1)
-    return i, j, _rescale_matrix(order, 1.0, (i, j))
+def _indices(order: int):
+    """(i as a column, j as a row) = 1..order, the indices of Shampine & Reichelt's R."""
+    return np.arange(1.0, order + 1)[:, None], np.arange(1.0, order + 1)
 
 
-def _rescale_matrix(order: int, factor: float, parts=None) -> np.ndarray:
+def _rescale_matrix(order: int, factor: float) -> np.ndarray:
     """Shampine & Reichelt's R: D_new = (R U)^T D for a step size change by `factor`, U = R(1)."""
-    i, j = parts if parts is not None else _rescale_parts(order)[:2]
+    i, j = _indices(order)
     M = np.zeros((order + 1, order + 1))
     M[1:, 1:] = (i - 1 - factor * j) / i
     M[0] = 1.0
     return np.cumprod(M, axis=0)
 
 
+_unit_rescale = functools.lru_cache(maxsize=None)(lambda order: _rescale_matrix(order, 1.0))
+
+
 def change_D(D: np.ndarray, order: int, factor: float):
     """Rescale the differences D (in place) from step h to factor * h."""
-    RU = _rescale_matrix(order, factor) @ _rescale_parts(order)[2]
+    RU = _rescale_matrix(order, factor) @ _unit_rescale(order)
     D[:order + 1] = RU.T @ D[:order + 1]
 
 
