@@ -160,10 +160,8 @@ class BorderedSolver:
         self.snes = self._make_snes()
         self.total_its = 0
         self.total_linear = 0
-        self.damped_steps = 0
         self.jacobian_evaluations = 0        # assemblies of the Jacobian
         self.matrix_updates = 0              # changes of M, each one factorisation (LU)
-        self.last_reason = 0
 
     # --- the bordered matrix ------------------------------------------------------------------
     def _build_matrix(self):
@@ -198,9 +196,6 @@ class BorderedSolver:
         M.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         M.assemble()
         self.M = M
-        if self.has_s:
-            # global sizes of the owned field rows of each rank, for gathering the s row
-            self._counts = self.comm.allgather(self.n_f)
 
     # --- state <-> Newton vector ----------------------------------------------------------------
     def pack(self, out: np.ndarray | None = None) -> np.ndarray:
@@ -391,7 +386,6 @@ class BorderedSolver:
             lam = self.comm.allreduce(lam, op=MPI.MIN)
         if lam < 1.0:
             y.scale(lam)
-            self.damped_steps += 1
         if self._newton is not None:        # the NewtonTest, on the update about to be applied
             self._newton_it += 1
             self._verdict = self._newton.check(
@@ -424,7 +418,6 @@ class BorderedSolver:
         self.total_its += its
         self.total_linear += self.snes.getLinearSolveIterations()
         reason = self.snes.getConvergedReason()
-        self.last_reason = reason
         self.unpack(self.x)
         if reason <= 0:
             return False, its, f"Newton did not converge (SNES reason {_reason_name(reason)})"
