@@ -311,8 +311,7 @@ class BandProblem:
         chi, a, g = self._owned(*nodal)
         chi_b, a_b = self._owned(*self._nodal(base))
         adot = (a - a_b) / h[:, None] if self.forms.evolve_a else 0.0
-        rates = local_rates(self.P, s[:, None], chi, a, (chi - chi_b) / h[:, None], adot,
-                            gdot_pl=g)
+        rates = local_rates(self.P, s[:, None], chi, a, (chi - chi_b) / h[:, None], adot, g)
         means = self._domain_means(np.stack([np.broadcast_to(r, g.shape) for r in
                                              rates.values()]))
         totals = self.energy.add_steps(dt, dict(zip(rates, means)))

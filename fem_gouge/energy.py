@@ -17,10 +17,10 @@ from .params import Params
 ENERGY_COLUMNS = ("plastic_work", "fracture_energy", "compaction_work", "heat")
 
 
-def local_rates(P: Params, s, chi, a, chidot, adot, gdot_pl=None) -> dict:
+def local_rates(P: Params, s, chi, a, chidot, adot, gdot_pl) -> dict:
     """Pointwise energy rates (W/m^3) of Sec. VIII; heat closes the first law.  gdot_pl: the
-    plastic rate at (s, chi, a) if the caller has it already."""
-    plastic = laws.plastic_work_rate(P, s, chi, a) if gdot_pl is None else s * gdot_pl
+    plastic rate at (s, chi, a), which the callers have already."""
+    plastic = laws.plastic_work_rate(P, s, gdot_pl)
     fracture = laws.fracture_rate(P, a, adot)
     compaction = laws.compaction_rate(P, chi, a, chidot, adot)
     return dict(plastic_work=plastic, fracture_energy=fracture, compaction_work=compaction,

@@ -168,9 +168,9 @@ def diffusivity_chi(P: Params, a):
 
 
 # --- energy budget per unit volume (Sec. VIII) -----------------------------------------------
-def plastic_work_rate(P: Params, s, chi, a):
-    """Plastic work rate s gdot_pl."""
-    return s * gdot_pl(P, s, chi, a)
+def plastic_work_rate(P: Params, s, gdot_pl):
+    """Plastic work rate s gdot_pl (Sec. VIII)."""
+    return s * gdot_pl
 
 
 def fracture_rate(P: Params, a, adot):

@@ -111,7 +111,8 @@ class PointProblem:
         s, chi, a = self.unpack(self._trial)
         _, chidot, adot = self.unpack(self._trial_rate)
         self.budget.add(dt, energy.local_rates(self.P, s, chi, a, chidot,
-                                               adot if self.breakage else 0.0))
+                                               adot if self.breakage else 0.0,
+                                               laws.gdot_pl(self.P, s, chi, a)))
         self.u = self._trial
         self._rows.append(self.series_row())
 
