@@ -287,8 +287,8 @@ def study(names, repeats, log) -> dict:
         fem_best = cheapest(rows, "fem_gouge", "total_s")
         fem_margin = cheapest(rows, "fem_gouge", "total_s", margin=DEFAULT_MARGIN)
         fv_best = cheapest(rows, "fv_reference", "total_s")
-        comparison = {"fem_cheapest": _brief(fem_best),
-                      f"fem_cheapest_within_{DEFAULT_MARGIN:g}_of_the_target": _brief(fem_margin),
+        comparison = {"fem_cheapest": _brief(fem_best), "margin": DEFAULT_MARGIN,
+                      "fem_cheapest_within_margin": _brief(fem_margin),
                       "fv_cheapest": _brief(fv_best),
                       "default_meets_accuracy": meets(default)}
         if fv_best:
@@ -438,12 +438,12 @@ def markdown_tables(result: dict) -> str:
                              else f"n = {b['n_cells']}, rtol {b['rtol']:g}")
         cost = lambda b: "-" if b is None else (f"{b['total_s']:.3f} s, err_s {e(b['err_s'])}, "
                                                 f"err_a@0.3 {e(b['err_a@0.3'])}")
-        margin = next(v for k, v in eq.items() if k.startswith("fem_cheapest_within"))
+        margin = eq["fem_cheapest_within_margin"]
         lines += ["", f"Equal accuracy (err_s <= {ACCURACY['err_s']:g}, err_a@0.3 <= "
                       f"{ACCURACY['err_a@0.3']:g}; total = setup + solve, medians):", "",
                   "| | setting | total time, errors |", "|---|---|---|",
                   f"| cheapest FEM | {setting(eq['fem_cheapest'])} | {cost(eq['fem_cheapest'])} |",
-                  f"| cheapest FEM within {DEFAULT_MARGIN:g} x the target | {setting(margin)} | "
+                  f"| cheapest FEM within {eq['margin']:g} x the target | {setting(margin)} | "
                   f"{cost(margin)} |",
                   f"| cheapest FV reference | {setting(eq['fv_cheapest'])} | "
                   f"{cost(eq['fv_cheapest'])} |", "",
