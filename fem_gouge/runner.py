@@ -184,10 +184,7 @@ def resume(directory, quiet=False, comm=None) -> RunResult:
                              "or run with --checkpoint-every N, can be resumed") from None
     scn = scenario_mod.from_options(meta["scenario"])
     comm = _default_comm(scn, comm)
-    size, rank = (comm.size, comm.rank) if comm is not None else (1, 0)
-    if meta["ranks"] != size:
-        raise ParameterError(f"{directory} was checkpointed on {meta['ranks']} MPI ranks; resume "
-                             f"it on the same number (this is {size})")
+    rank = comm.rank if comm is not None else 0
     problem = build_problem(scn, comm)
     stepper = AdaptiveStepper(problem, stepper_options(scn))
     checkpoint.restore(ckpt, comm, stepper, problem)
