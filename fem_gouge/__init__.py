@@ -3,12 +3,21 @@
 
     import fem_gouge
     result = fem_gouge.run("homogeneous-fast", out="results/fast", overrides={"kappa0": 0.0})
+
+The names below are imported when first used, so that `fem-gouge` installs its signal handlers
+before numpy, MPI or dolfinx load (fem_gouge.signals).
 """
+import importlib
+
 __version__ = "0.1.0"
 
-from .params import Params, ParameterError  # noqa: E402
-from .runner import RunResult, SolverError, run, simulate  # noqa: E402
-from .scenario import Scenario, builtin_names, load  # noqa: E402
+_EXPORTS = {"Params": "params", "ParameterError": "params", "RunResult": "runner",
+            "SolverError": "runner", "run": "runner", "simulate": "runner",
+            "Scenario": "scenario", "builtin_names": "scenario", "load": "scenario"}
+__all__ = sorted(_EXPORTS) + ["__version__"]
 
-__all__ = ["Params", "ParameterError", "RunResult", "Scenario", "SolverError", "builtin_names",
-           "load", "run", "simulate", "__version__"]
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module 'fem_gouge' has no attribute {name!r}")

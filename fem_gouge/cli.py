@@ -1,20 +1,28 @@
-"""The `fem-gouge` command: argument parsing only; the work is in fem_gouge.runner."""
+"""The `fem-gouge` command: argument parsing and exit codes; the work is in fem_gouge.runner.
+
+Exit codes: 0 done, 2 bad input (one line naming the problem, nothing written), 3 the solver
+could not go on, 130 / 143 stopped by SIGINT / SIGTERM (what was kept is said), 1 an internal
+error (a traceback: a bug).  Under mpirun every rank leaves with the same code
+(fem_gouge.parallel.leave).
+"""
 from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from pathlib import Path
 
-from . import scenario as scenario_mod
-from .params import ParameterError, describe
-from .runner import RunInterrupted, SolverError, resume, run
+# only what signal handling and error exits need is imported before the handlers are in place
+from . import parallel, signals
 
+EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_SOLVER = 3
-EXIT_INTERRUPTED = 130
 
 
 def _parse_sets(items) -> dict:
+    from . import scenario as scenario_mod
+    from .params import ParameterError
     overrides = {}
     for item in items or ():
         name, sep, value = item.partition("=")
@@ -25,12 +33,15 @@ def _parse_sets(items) -> dict:
 
 
 def cmd_list(args):
+    from . import scenario as scenario_mod
     for name in scenario_mod.builtin_names():
         scn = scenario_mod.load(name)
         print(f"{name:20s} {scn.kind:12s} {scn.description}")
 
 
 def cmd_show(args):
+    from . import scenario as scenario_mod
+    from .params import describe
     scn = scenario_mod.load(args.scenario).with_options(**_parse_sets(args.set))
     print(f"{scn.name} ({scn.kind}): {scn.description}")
     for group in scenario_mod.GROUPS:
@@ -41,7 +52,9 @@ def cmd_show(args):
             print(f"  {d['name']:18s} = {d['value']!r}{unit}   {d['doc']}{eq}")
 
 
-def cmd_run(args):
+def _run_arguments(args):
+    """(scenario, overrides, out) of `fem-gouge run` (on rank 0: see cmd_run)."""
+    from . import scenario as scenario_mod
     scn = scenario_mod.load(args.scenario)
     overrides = _parse_sets(args.set)
     if args.profiles:
@@ -49,6 +62,12 @@ def cmd_run(args):
     if args.checkpoint_every is not None:
         overrides["checkpoint_every"] = args.checkpoint_every
     out = Path(args.out) if args.out else Path("results") / scn.name
+    return scn, overrides, out
+
+
+def cmd_run(args):
+    from .runner import run
+    scn, overrides, out = parallel.agree(parallel.world(), _run_arguments, args)
     result = run(scn, out=out, overrides=overrides, force=args.force, quiet=args.quiet)
     if not args.quiet and _rank() == 0:
         print(f"{scn.name}: {result.summary['solver']['steps']} steps in "
@@ -56,12 +75,14 @@ def cmd_run(args):
 
 
 def cmd_resume(args):
+    from .runner import resume
     result = resume(args.directory, quiet=args.quiet)
     if not args.quiet and _rank() == 0:
         print(f"{result.scenario.name}: resumed and finished; output in {result.out}/")
 
 
 def cmd_sweep(args):
+    from .params import ParameterError
     from .sweep import sweep
     kappa0s = {"both": (0.1, 0.0), "with": (0.1,), "without": (0.0,)}[args.breakage]
     floats = lambda text: tuple(float(x) for x in text.split(",") if x.strip())  # noqa: E731
@@ -78,10 +99,31 @@ def cmd_sweep(args):
 
 
 def _rank() -> int:
-    if "mpi4py" in sys.modules:
-        from mpi4py import MPI
-        return MPI.COMM_WORLD.rank
-    return 0
+    return parallel.rank(parallel.world())
+
+
+def _exit(exc: BaseException) -> int:
+    """The exit code of exc, with its one-line message printed so that no rank is stranded."""
+    from .params import ParameterError
+    from .runner import RunInterrupted, SolverError
+    kept = getattr(exc, "kept", None)
+    resumable = f"; the last checkpoint is kept: fem-gouge resume {kept}" if kept else ""
+    if isinstance(exc, ParameterError):
+        code, text = EXIT_BAD_INPUT, f"fem-gouge: error: {exc}{resumable}"
+    elif isinstance(exc, SolverError):
+        code, text = EXIT_SOLVER, f"fem-gouge: solver error: {exc}{resumable}"
+    elif isinstance(exc, RunInterrupted):
+        code = 128 + int(exc.signum) if exc.signum else signals.STOP.exit_code
+        text = f"fem-gouge: {exc}"
+    elif isinstance(exc, KeyboardInterrupt):
+        code = signals.STOP.exit_code
+        text = ("fem-gouge: stopped at once (second signal)"
+                + (resumable or "; no output was kept"))
+    else:
+        code = EXIT_INTERNAL
+        text = ("fem-gouge: internal error (please report it with this message):\n"
+                + "".join(traceback.format_exception(exc)).rstrip() + resumable)
+    return parallel.leave(code, text, parallel.is_collective(exc))
 
 
 def main(argv=None) -> int:
@@ -123,21 +165,14 @@ def main(argv=None) -> int:
     p_resume.add_argument("--quiet", action="store_true", help="no progress output")
     p_resume.set_defaults(func=cmd_resume)
     args = parser.parse_args(argv)
-    try:
-        args.func(args)
-    except ParameterError as exc:
-        print(f"fem-gouge: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except SolverError as exc:
-        print(f"fem-gouge: solver error: {exc}", file=sys.stderr)
-        return EXIT_SOLVER
-    except RunInterrupted as exc:
-        if _rank() == 0:
-            print(f"fem-gouge: {exc}", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except KeyboardInterrupt:
-        print("fem-gouge: interrupted at once (second signal); no output was kept", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    with signals.STOP.handled():
+        try:
+            parallel.prepare_error_handling()
+            args.func(args)
+        except BaseException as exc:   # SystemExit included: argparse inside agree()
+            if isinstance(exc, SystemExit):
+                raise
+            return _exit(exc)
     return 0
 
 

@@ -1,17 +1,26 @@
 """Run outputs: the output directory, series.csv, profiles, summary.json.
 
-A run writes into a staging directory `.<name>.partial` beside DIR and renames it to DIR when it
-finishes, so DIR never holds half-written results.  Only rank 0 touches these files.
+Ownership.  A run claims its output directory DIR (`claim_new`, `claim_resume`): it takes an OS
+lock `.<name>.lock` beside DIR for the whole run (a second run on DIR is refused, naming the
+first), writes into a staging directory `.<name>.partial` beside DIR that carries the marker
+file MARKER, and renames it to DIR when it ends (`Claim.publish`), so DIR never holds
+half-written results.  fem_gouge deletes or replaces only directories holding its marker, never
+a symlink, the working directory or one of its ancestors, and never a staging directory that
+holds a checkpoint unless forced.  Only rank 0 touches these files.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
+import fcntl
 import json
 import math
 import os
 import platform
 import shutil
+import socket
 import sys
+import time
 from pathlib import Path
 
 from .params import ParameterError
@@ -26,42 +35,203 @@ UNITS = {
 }
 
 
+MARKER = ".fem_gouge-run"     # in every directory fem_gouge created: only those it deletes
+NAME_MAX = 255                 # longest file name on the file systems we know
+
+
 def staging_dir(out: Path) -> Path:
     return out.parent / f".{out.name}.partial"
 
 
-def check_output_dir(out: Path, force: bool):
-    """Fail before any work if DIR cannot be written (exists without --force, unwritable parent)."""
-    out = Path(out)
-    if out.exists() and not force:
-        raise ParameterError(f"output directory {out} exists; pass --force to replace it")
+def lock_path(out: Path) -> Path:
+    return out.parent / f".{out.name}.lock"
+
+
+def is_ours(directory: Path) -> bool:
+    """True if directory (not a symlink) was created by fem_gouge: it holds the marker file."""
+    return directory.is_dir() and not directory.is_symlink() and (directory / MARKER).is_file()
+
+
+def has_checkpoint(directory: Path) -> bool:
+    return (directory / "checkpoint" / "meta.json").is_file()
+
+
+def _check_path(out: Path, what: str = "output directory"):
+    """Refuse output paths fem_gouge must never write or replace: symlinks, the working
+    directory and its ancestors, over-long names."""
+    if not out.name or out.name in (".", ".."):
+        raise ParameterError(f"{what} {out}: the working directory or one of its ancestors; "
+                             "give a new directory name")
+    if len(out.name.encode()) + len(".partial") + 1 > NAME_MAX:
+        raise ParameterError(f"{what} {out}: the name is too long ({len(out.name)} characters; "
+                             f"at most {NAME_MAX - 9})")
+    if out.is_symlink():
+        raise ParameterError(f"{what} {out} is a symbolic link; give the directory it points "
+                             "to, or a new name")
+    real, cwd = Path(os.path.realpath(out)), Path(os.path.realpath(os.getcwd()))
+    if real == cwd or real in cwd.parents or real == Path(real.anchor):
+        raise ParameterError(f"{what} {out} is the working directory or one of its ancestors; "
+                             "fem_gouge never replaces it: give a new directory name")
     if out.exists() and not out.is_dir():
-        raise ParameterError(f"output path {out} exists and is not a directory")
-    parent = out.parent if str(out.parent) else Path(".")
-    probe = parent
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise ParameterError(f"output directory {out} is not writable ({probe} is not a writable "
-                             "directory)")
+        raise ParameterError(f"{what} {out} exists and is not a directory")
 
 
-def open_staging(out: Path) -> Path:
+class Claim:
+    """What one run owns: its output directory `out`, the staging directory `stage` it writes
+    into, and (on the process that claimed it) an OS lock held for the whole run, so that a
+    second run on the same `out` is refused.  Pickled to other MPI ranks without the lock."""
+
+    def __init__(self, out: Path, stage: Path, lock_fd: int | None, replace: bool):
+        self.out, self.stage, self.replace = out, stage, replace
+        self._lock_fd = lock_fd
+
+    def __getstate__(self):
+        return {**self.__dict__, "_lock_fd": None}
+
+    def publish(self):
+        """Make the staging directory DIR by atomic rename (an old DIR of fem_gouge's, which
+        --force allowed to replace, is renamed away first and deleted after)."""
+        old = None
+        if self.out.exists() or self.out.is_symlink():
+            if not (self.replace and is_ours(self.out)):
+                raise ParameterError(f"{self.out} appeared during the run; the results are "
+                                     f"kept in {self.stage}")
+            old = self.out.parent / f".{self.out.name}.replaced-{os.getpid()}"
+            os.rename(self.out, old)
+        os.rename(self.stage, self.out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        self.stage = self.out
+
+    def discard(self):
+        """Delete the staging directory (it is ours: it holds the marker)."""
+        if is_ours(self.stage):
+            shutil.rmtree(self.stage, ignore_errors=True)
+
+    def release(self):
+        """Remove the lock file and release the lock (a run that opened the old file before
+        the unlink finds it replaced when it gets the lock, and retries: see _lock)."""
+        if self._lock_fd is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(lock_path(self.out))
+            os.close(self._lock_fd)        # closing the descriptor releases the flock
+            self._lock_fd = None
+
+
+def _lock(out: Path) -> int:
+    """Take the run lock of out (flock on .<name>.lock beside it); a busy lock is refused
+    naming the run that holds it."""
+    path = lock_path(out)
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        except OSError as exc:
+            raise ParameterError(f"output directory {out}: cannot write in {out.parent} "
+                                 f"({exc.strerror})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 512, 0).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise ParameterError(f"output directory {out} is being written by another "
+                                 f"fem-gouge run ({holder}); wait for it to end or stop it") \
+                from None
+        try:      # the file may have been replaced between open and flock: lock the current one
+            same = os.path.samestat(os.fstat(fd), os.stat(path))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}, started "
+                  f"{time.strftime('%Y-%m-%d %H:%M:%S')}\n".encode(), 0)
+    return fd
+
+
+def _make_stage(out: Path) -> Path:
+    """The staging directory of out, created with its marker (the write is the test: as root,
+    os.access says yes to a read-only file system)."""
     stage = staging_dir(out)
-    if stage.exists():
-        shutil.rmtree(stage)
-    stage.mkdir(parents=True)
+    try:
+        stage.mkdir()
+        (stage / MARKER).write_text(json.dumps({"created_by": "fem_gouge", "pid": os.getpid(),
+                                                "time": time.time()}) + "\n")
+    except OSError as exc:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise ParameterError(f"output directory {out} is not writable: cannot write {stage} "
+                             f"({exc.strerror})") from None
     return stage
 
 
-def finish_staging(stage: Path, out: Path):
+def claim_new(out: Path, force: bool) -> Claim:
+    """Claim out for a new run: check it, lock it, clear what a killed run left (only if it is
+    ours and holds no checkpoint, or with force) and create the staging directory.  Every
+    refusal is a ParameterError saying why, raised before anything is written."""
+    out = Path(out)
+    _check_path(out)
     if out.exists():
-        shutil.rmtree(out)
-    stage.rename(out)
+        if not force:
+            raise ParameterError(f"output directory {out} exists; pass --force to replace it")
+        if not is_ours(out):
+            raise ParameterError(f"output directory {out} exists and was not created by "
+                                 f"fem_gouge (no {MARKER} in it); --force replaces only "
+                                 "fem_gouge's own output directories: remove it yourself or "
+                                 "choose another name")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"output directory {out} is not writable: cannot create "
+                             f"{out.parent} ({exc.strerror})") from None
+    fd = _lock(out)
+    try:
+        stage = staging_dir(out)
+        if stage.is_symlink() or (stage.exists() and not is_ours(stage)):
+            raise ParameterError(f"{stage} exists and was not created by fem_gouge; remove it "
+                                 f"yourself before writing {out}")
+        if stage.exists():
+            if has_checkpoint(stage) and not force:
+                raise ParameterError(f"{stage} holds the checkpoint of an interrupted run of "
+                                     f"{out}: continue it with `fem-gouge resume {out}`, or "
+                                     "pass --force to discard it")
+            shutil.rmtree(stage)       # what a killed run left (ours), or --force
+        stage = _make_stage(out)
+    except BaseException:
+        os.close(fd)
+        raise
+    return Claim(out, stage, fd, replace=force)
 
 
-def discard_staging(stage: Path):
-    shutil.rmtree(stage, ignore_errors=True)
+def claim_resume(directory: Path) -> Claim:
+    """Claim an interrupted run for resuming: directory is DIR, or its staging directory after
+    a hard kill; DIR is moved back into staging (atomic rename) while the run goes on."""
+    directory = Path(directory)
+    name = directory.name
+    out = directory.with_name(name[1:-len(".partial")]) \
+        if name.startswith(".") and name.endswith(".partial") else directory
+    _check_path(out, "run directory")
+    if not directory.exists() and has_checkpoint(staging_dir(out)):
+        directory = staging_dir(out)          # DIR of a killed run: its staging directory
+    if directory.is_symlink() or not directory.is_dir():
+        raise ParameterError(f"{directory} is not a run directory")
+    if not is_ours(directory):
+        raise ParameterError(f"{directory} was not written by fem_gouge (no {MARKER} in it)")
+    if not has_checkpoint(directory):
+        raise ParameterError(f"no checkpoint in {directory}: only runs interrupted by a signal, "
+                             "or run with --checkpoint-every N, can be resumed")
+    fd = _lock(out)
+    try:
+        stage = staging_dir(out)
+        if directory != stage:
+            if stage.exists() or stage.is_symlink():
+                raise ParameterError(f"{stage} exists beside {out}: a run of {out} was "
+                                     "killed after this one was interrupted; resume one of "
+                                     f"them (`fem-gouge resume {stage}`) or remove the other")
+            os.rename(directory, stage)
+    except BaseException:
+        os.close(fd)
+        raise
+    return Claim(out, stage, fd, replace=False)
 
 
 class SeriesWriter:
@@ -98,6 +268,14 @@ def read_series(path: Path) -> dict:
         rows = list(csv.reader(f))
     data = np.array(rows[1:], dtype=float).reshape(-1, len(rows[0]))
     return {c: data[:, i] for i, c in enumerate(rows[0])}
+
+
+def count_series_rows(path: Path) -> int:
+    """Data rows of series.csv (0 if it is missing)."""
+    if not path.exists():
+        return 0
+    with open(path, newline="") as f:
+        return max(sum(1 for _ in f) - 1, 0)
 
 
 def truncate_series(path: Path, n_rows: int):

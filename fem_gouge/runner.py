@@ -6,24 +6,26 @@
 `simulate` does the stepping and hands each accepted step to callbacks; `run` adds the files;
 `resume` continues an interrupted run from its checkpoint, appending to the same files.
 
-Where files go: a run writes into a staging directory `.<DIR>.partial` beside DIR and renames
-it to DIR when it ends.  A run that completes has summary status "complete".  One interrupted
-by Ctrl-C or SIGTERM stops at the end of the batch of steps it is in (BandProblem.series_batch,
-at most 64), closes its files, writes a checkpoint
-and becomes DIR with status "interrupted" (`fem-gouge resume DIR` continues it).  One that
-fails (bad input, a solver that cannot go on) leaves nothing.
+Where files go (fem_gouge.output): a run claims DIR (an OS lock beside it for the whole run),
+writes into a staging directory `.<DIR>.partial` and renames it to DIR when it ends.  A run that
+completes has summary status "complete".  One interrupted by Ctrl-C or SIGTERM (fem_gouge.signals)
+stops before its first step or at the end of the batch of steps it is in
+(BandProblem.series_batch, at most 64), closes its files, writes a checkpoint and becomes DIR
+with status "interrupted" (`fem-gouge resume DIR` continues it, on any number of ranks); a signal
+after the last step lets the results be written first.  One that fails (bad input, a solver that
+cannot go on) leaves nothing, except a checkpoint it can be resumed from.
 """
 from __future__ import annotations
 
 import math
-import signal
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import checkpoint, output, scenario as scenario_mod
+from . import checkpoint, output, parallel, scenario as scenario_mod, signals
 from .params import ParameterError
 from .progress import Progress
 from .scenario import Scenario
@@ -35,12 +37,20 @@ class SolverError(RuntimeError):
 
 
 class RunInterrupted(Exception):
-    """The run was stopped by a signal; its outputs and checkpoint are in `out`."""
+    """The run was stopped by a signal: its outputs and checkpoint are in `out` (or, complete,
+    the signal came while the finished run's results were written)."""
 
-    def __init__(self, out: Path | None, strain: float):
-        self.out, self.strain = out, strain
-        where = f"; resume with: fem-gouge resume {out}" if out is not None else ""
-        super().__init__(f"interrupted at strain {strain:.6g}{where}")
+    def __init__(self, out: Path | None, strain: float, signum=None, complete: bool = False):
+        self.out, self.strain, self.signum, self.complete = out, strain, signum, complete
+        if complete:
+            text = f"signal received while writing the results; the run is complete in {out}"
+        else:
+            where = f"; resume with: fem-gouge resume {out}" if out is not None else ""
+            text = f"interrupted at strain {strain:.6g}{where}"
+        super().__init__(text)
+
+    def __reduce__(self):        # sent to the other ranks by fem_gouge.parallel.agree
+        return (type(self), (self.out, self.strain, self.signum, self.complete))
 
 
 @dataclass
@@ -86,9 +96,10 @@ def series_columns(problem) -> tuple:
 
 
 def simulate(scn: Scenario, problem=None, stepper=None, on_step=None,
-             progress: Progress | None = None, needs_state=None):
+             progress: Progress | None = None, needs_state=None, initial_row: bool = True):
     """Step `scn` to its end strain.  on_step(problem, row, info) is called for the initial
-    state (info None, unless the stepper continues a run) and for every accepted step, in
+    state (info None; unless the stepper continues a run or initial_row is False: a run resumed
+    from its first state) and for every accepted step, in
     order; row holds time, strain, the problem's columns, dt, newton_its.  The rows come in
     batches of up to problem.series_batch steps (the problem computes their outputs together),
     so when on_step sees a row the problem may already be further on: it is at that row's
@@ -132,7 +143,7 @@ def simulate(scn: Scenario, problem=None, stepper=None, on_step=None,
                 or (needs_state is not None and needs_state(info)):
             flush()
 
-    if stepper.state.steps == 0:
+    if stepper.state.steps == 0 and initial_row:
         t = stepper.state.t
         emit({c: np.array([v]) for c, v in dict(time=t, strain=t * g, dt=0.0, newton_its=0,
                                                 **problem.series_row()).items()}, [None])
@@ -143,8 +154,10 @@ def simulate(scn: Scenario, problem=None, stepper=None, on_step=None,
         flush()
     except StepSizeError as exc:
         flush()               # the rows up to the failure
-        raise SolverError(f"{scn.name}: time integration failed at strain "
-                          f"{stepper.state.t * g:.6g}: {exc}") from None
+        # the stepper's decisions are all-reduced: every rank fails here alike
+        raise parallel.mark_collective(SolverError(
+            f"{scn.name}: time integration failed at strain {stepper.state.t * g:.6g}: "
+            f"{exc}")) from None
     finally:
         if progress is not None:
             progress.close()
@@ -153,69 +166,98 @@ def simulate(scn: Scenario, problem=None, stepper=None, on_step=None,
 
 def run(scn, out=None, overrides=None, force=False, quiet=False, comm=None) -> RunResult:
     """Run a scenario and write DIR/series.csv, DIR/summary.json, plots (and, for band and layer
-    scenarios, DIR/fields.xdmf and DIR/profiles/).  out=None runs without writing files."""
-    scn = resolve(scn, overrides)
-    comm = _default_comm(scn, comm)
-    rank = comm.rank if comm is not None else 0
-    out = Path(out) if out is not None else None
-    if out is not None and rank == 0:
-        output.check_output_dir(out, force)
-    problem = build_problem(scn, comm)
-    stepper = AdaptiveStepper(problem, stepper_options(scn))
-    stage = None
+    scenarios, DIR/fields.xdmf and DIR/profiles/).  out=None runs without writing files.
+
+    comm: the ranks of a band or layer run (default COMM_WORLD).  Under mpirun every decision
+    that can fail is taken on rank 0 and shared (fem_gouge.parallel), so that every rank raises
+    the same error; a homogeneous scenario is computed by rank 0 alone, the others wait for its
+    result."""
+    agreeing = comm if comm is not None else parallel.world()
+    scn = parallel.agree(agreeing, resolve, scn, overrides)
+    if scn.kind == "homogeneous":
+        if parallel.size(agreeing) > 1:
+            return parallel.agree(agreeing, _run, scn, out, force, quiet, None)
+        return _run(scn, out, force, quiet, None)
+    return _run(scn, out, force, quiet, comm if comm is not None else _comm_world())
+
+
+def _run(scn: Scenario, out, force: bool, quiet: bool, comm) -> RunResult:
+    claim = None
     if out is not None:
-        stage = output.open_staging(out) if rank == 0 else None
-        stage = comm.bcast(stage, root=0) if comm is not None else stage
-    return _execute(scn, problem, stepper, out, stage, comm, quiet, prior=None)
+        claim = parallel.agree(comm, output.claim_new, Path(out), force)
+    with signals.STOP.handled():
+        try:
+            problem = build_problem(scn, comm)
+        except BaseException:
+            if claim is not None and parallel.rank(comm) == 0:
+                claim.discard()
+                claim.release()
+            raise
+        stepper = AdaptiveStepper(problem, stepper_options(scn))
+        return _execute(scn, problem, stepper, claim, comm, quiet, prior=None)
 
 
 def resume(directory, quiet=False, comm=None) -> RunResult:
     """Continue an interrupted run in DIR (or its staging directory, after a hard kill) from its
-    checkpoint; appends to series.csv and fields.xdmf and ends as `run` does."""
-    directory = Path(directory)
-    out = directory
-    if directory.name.startswith(".") and directory.name.endswith(".partial"):
-        out = directory.with_name(directory.name[1:-len(".partial")])
-    ckpt = directory / "checkpoint"
+    checkpoint, on any number of ranks; appends to series.csv and fields.xdmf and ends as `run`
+    does.  A checkpoint that cannot be used is refused before anything changes."""
+    agreeing = comm if comm is not None else parallel.world()
+    claim = parallel.agree(agreeing, output.claim_resume, Path(directory))
+    ckpt = claim.stage / "checkpoint"
+    with signals.STOP.handled():
+        try:
+            meta = parallel.agree(agreeing, _read_checkpoint_meta, claim)
+            scn = parallel.agree(agreeing, scenario_mod.from_options, meta["scenario"])
+            if scn.kind == "homogeneous" and parallel.size(agreeing) > 1:
+                raise parallel.mark_collective(ParameterError(
+                    f"{claim.out} is a homogeneous run: resume it without mpirun"))
+            if comm is None and scn.kind != "homogeneous":
+                comm = _comm_world()
+            problem = build_problem(scn, comm)
+            stepper = AdaptiveStepper(problem, stepper_options(scn))
+            checkpoint.restore(ckpt, comm, stepper, problem)
+            parallel.agree(comm, _rewind_outputs, claim.stage, meta)
+        except BaseException:
+            if parallel.rank(agreeing) == 0:    # back as it was: DIR with its checkpoint
+                claim.publish()
+                claim.release()
+            raise
+        return _execute(scn, problem, stepper, claim, comm, quiet, prior=meta)
+
+
+def _comm_world():
+    from mpi4py import MPI
+    return MPI.COMM_WORLD
+
+
+def _read_checkpoint_meta(claim) -> dict:
     try:
-        meta = checkpoint.read_meta(ckpt)
+        return checkpoint.read_meta(claim.stage / "checkpoint")
     except FileNotFoundError:
-        raise ParameterError(f"no checkpoint in {directory}: only runs interrupted by a signal, "
-                             "or run with --checkpoint-every N, can be resumed") from None
-    scn = scenario_mod.from_options(meta["scenario"])
-    comm = _default_comm(scn, comm)
-    rank = comm.rank if comm is not None else 0
-    problem = build_problem(scn, comm)
-    stepper = AdaptiveStepper(problem, stepper_options(scn))
-    checkpoint.restore(ckpt, comm, stepper, problem)
-    stage = output.staging_dir(out)
-    if rank == 0:
-        if directory != stage:
-            if stage.exists():
-                raise ParameterError(f"{stage} exists: another run of {out} is going on or was "
-                                     "killed; resume that one or remove it")
-            directory.rename(stage)
-        output.truncate_series(stage / "series.csv", meta["series_rows"])
-        if (stage / "fields.xdmf").exists():
-            from .band import truncate_xdmf
-            truncate_xdmf(stage / "fields.xdmf", meta["t"])
-    if comm is not None:
-        comm.barrier()
-    return _execute(scn, problem, stepper, out, stage, comm, quiet, prior=meta)
+        raise ParameterError(f"no checkpoint in {claim.out}") from None
 
 
-def _default_comm(scn: Scenario, comm):
-    if scn.kind != "homogeneous" and comm is None:
-        from mpi4py import MPI
-        return MPI.COMM_WORLD
-    return comm
+def _rewind_outputs(stage: Path, meta: dict):
+    """series.csv and fields.xdmf back to the checkpoint's step (rank 0); a series shorter than
+    the checkpoint's is refused, never continued with a gap."""
+    rows = output.count_series_rows(stage / "series.csv")
+    if rows < meta["series_rows"]:
+        raise ParameterError(f"{stage / 'series.csv'} has {rows} rows, fewer than the "
+                             f"{meta['series_rows']} of its checkpoint: it was edited or "
+                             "damaged; the run cannot be continued without a gap")
+    output.truncate_series(stage / "series.csv", meta["series_rows"])
+    if (stage / "fields.xdmf").exists():
+        from .band import truncate_xdmf
+        truncate_xdmf(stage / "fields.xdmf", meta["t"])
 
 
-def _execute(scn, problem, stepper, out, stage, comm, quiet, prior) -> RunResult:
-    """Step to the end, writing into stage; finish, or on a signal stop cleanly (see module)."""
-    rank = comm.rank if comm is not None else 0
+def _execute(scn, problem, stepper, claim, comm, quiet, prior) -> RunResult:
+    """Step to the end, writing into the claim's staging directory; finish, or on a signal stop
+    cleanly (see module)."""
+    rank = parallel.rank(comm)
+    stop = signals.STOP
+    stage = claim.stage if claim is not None else None
     writers, on_step, needs_state = [], None, None
-    stop = _StopOnSignal(comm)
     if stage is not None:
         on_step, writers, needs_state = _file_callbacks(scn, problem, stepper, stage, rank,
                                                         comm, prior)
@@ -224,56 +266,83 @@ def _execute(scn, problem, stepper, out, stage, comm, quiet, prior) -> RunResult
     def on_step_and_signals(problem, row, info):
         if on_step is not None:
             on_step(problem, row, info)
-        # at the end of a batch only: the problem's state is then this row's (a checkpoint)
-        if info is not None and info.step == stepper.state.steps and stop.requested():
+        # a signal before the first step, or at the end of a batch (the problem's state is then
+        # this row's, which the checkpoint saves)
+        if (info is None or info.step == stepper.state.steps) and stop.requested(comm):
             raise _Stop
 
     status, series = "complete", None
     try:
-        with stop:
-            series, _ = simulate(scn, problem, stepper, on_step=on_step_and_signals,
-                                 progress=Progress(scn, quiet=quiet or rank != 0),
-                                 needs_state=needs_state)
+        series, _ = simulate(scn, problem, stepper, on_step=on_step_and_signals,
+                             progress=Progress(scn, quiet=quiet or rank != 0),
+                             needs_state=needs_state, initial_row=prior is None)
     except _Stop:
         status = "interrupted"
-    except BaseException:
+    except BaseException as exc:
+        _abandon(exc, claim, writers, rank, prior)
+        raise
+    with stop.finishing():
+        wall = time.perf_counter() - t_wall + (prior or {}).get("wall_time_s", 0.0)
         for w in writers:
             w.close()
-        if stage is not None and rank == 0:
-            if prior is None:
-                output.discard_staging(stage)
-            else:   # keep the outputs and checkpoint that the resumed run started from
-                output.finish_staging(stage, out)
-        raise
-    for w in writers:
-        w.close()
-    wall = time.perf_counter() - t_wall + (prior or {}).get("wall_time_s", 0.0)
-    if stage is None:
+        if claim is None:
+            if status == "interrupted":
+                raise parallel.mark_collective(RunInterrupted(None, stepper.state.t
+                                                              * scn.loading.gdot, stop.signum))
+            return RunResult(scenario=scn, series=series, out=None,
+                             summary=_summary(scn, problem, stepper, series, wall, status))
         if status == "interrupted":
-            raise RunInterrupted(None, stepper.state.t * scn.loading.gdot)
-        return RunResult(scenario=scn, series=series, summary=_summary(scn, problem, stepper,
-                                                                       series, wall, status),
-                         out=None)
+            _save_checkpoint(scn, problem, stepper, stage, comm, wall)
+        stats = problem.stats()
+        summary, full = parallel.agree(comm, _finish, scn, stepper, stats, claim, series, wall,
+                                       status, from_file=prior is not None or series is None)
+    strain = stepper.state.t * scn.loading.gdot
     if status == "interrupted":
-        _save_checkpoint(scn, problem, stepper, stage, comm, wall)
-    elif rank == 0:
-        output.discard_staging(stage / "checkpoint")    # a finished run needs none
-    # the rows of an interrupted run, or of a resumed run before its restart, are only in
-    # series.csv (which rank 0 writes)
-    from_file = rank == 0 and (prior is not None or series is None)
-    full = output.read_series(stage / "series.csv") if from_file else series
-    summary = _summary(scn, problem, stepper, full, wall, status) if full is not None else None
-    if rank == 0:
+        raise parallel.mark_collective(RunInterrupted(claim.out, strain, stop.signum))
+    if stop.signum is not None:        # arrived while the results were written: they are whole
+        raise parallel.mark_collective(RunInterrupted(claim.out, strain, stop.signum,
+                                                      complete=True))
+    return RunResult(scenario=scn, series=full, summary=summary, out=claim.out)
+
+
+def _abandon(exc, claim, writers, rank, prior):
+    """After a failed or killed run: close the files if every rank is here (a collective
+    error), and on rank 0 keep what can be resumed: a resumed run goes back to DIR as it was,
+    a checkpoint of a new run stays in its staging directory unless the solver failed (it
+    would fail again); anything else is deleted.  Says where in exc.kept."""
+    if parallel.is_collective(exc) or isinstance(exc, SolverError):
+        for w in writers:
+            w.close()
+    if claim is None or rank != 0:
+        return
+    if prior is not None:
+        claim.publish()
+        exc.kept = claim.out
+    elif output.has_checkpoint(claim.stage) and not isinstance(exc, SolverError):
+        exc.kept = claim.out
+    else:
+        claim.discard()
+    claim.release()
+
+
+def _finish(scn, stepper, stats, claim, series, wall, status, from_file) -> tuple:
+    """Rank 0: summary.json, plots, and the staging directory made DIR; (summary, series).
+    The rows of an interrupted run, or of a resumed run before its restart, are only in
+    series.csv (which rank 0 writes)."""
+    stage = claim.stage
+    try:
+        full = output.read_series(stage / "series.csv") if from_file else series
+        summary = _summary_from(scn, stepper, stats, full, wall, status)
         output.write_json(stage / "summary.json", summary)
         if scn.output.plots and status == "complete":
             from . import plots
             plots.plot_run(scn, full, stage, companions=_companions(scn))
-        output.finish_staging(stage, out)
-    if comm is not None:
-        comm.barrier()
-    if status == "interrupted":
-        raise RunInterrupted(out, stepper.state.t * scn.loading.gdot)
-    return RunResult(scenario=scn, series=full, summary=summary, out=out)
+        claim.publish()
+        if status == "complete":
+            shutil.rmtree(claim.out / "checkpoint", ignore_errors=True)   # a finished run needs none
+    finally:
+        claim.release()
+    return summary, full
 
 
 def _save_checkpoint(scn, problem, stepper, stage, comm, wall):
@@ -346,6 +415,10 @@ def _file_callbacks(scn, problem, stepper, stage: Path, rank: int, comm, prior):
 
 
 def _summary(scn, problem, stepper, series, wall, status) -> dict:
+    return _summary_from(scn, stepper, problem.stats(), series, wall, status)
+
+
+def _summary_from(scn, stepper, stats, series, wall, status) -> dict:
     st = stepper.state
     columns = list(series)
     return {
@@ -355,7 +428,7 @@ def _summary(scn, problem, stepper, series, wall, status) -> dict:
         "columns": {c: output.UNITS.get(c, "?") for c in columns},
         "solver": {"integrator": stepper.options.method, "steps": st.steps,
                    "rejected_steps": st.rejected, "newton_failures": st.newton_failures,
-                   "newton_iterations": st.newton_its, "wall_time_s": wall, **problem.stats()},
+                   "newton_iterations": st.newton_its, "wall_time_s": wall, **stats},
         "final": {c: float(series[c][-1]) for c in columns},
         "versions": output.versions(),
     }
@@ -363,38 +436,3 @@ def _summary(scn, problem, stepper, series, wall, status) -> dict:
 
 class _Stop(Exception):
     """Raised between two steps when a stop was requested by a signal."""
-
-
-class _StopOnSignal:
-    """SIGINT and SIGTERM ask the run to stop at the end of its batch of steps (agreed on by all
-    ranks); a second signal stops at once."""
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self, comm):
-        self.comm = comm
-        self._flag = False
-        self._old = {}
-
-    def _handler(self, signum, frame):
-        if self._flag:
-            raise KeyboardInterrupt
-        self._flag = True
-
-    def requested(self) -> bool:
-        if self.comm is not None and self.comm.size > 1:
-            return bool(self.comm.allreduce(int(self._flag)))
-        return self._flag
-
-    def __enter__(self):
-        for sig in self.SIGNALS:
-            try:
-                self._old[sig] = signal.signal(sig, self._handler)
-            except ValueError:       # not the main thread: no signal handling
-                pass
-        return self
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        return False

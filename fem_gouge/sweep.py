@@ -97,8 +97,8 @@ def sweep(base: str, chibars, gdots, kappa0s=(0.1, 0.0), out="results/sweep", ov
     end = scn.loading.end_strain
     overrides.update(profiles=(end,))
     out = Path(out)
-    output.check_output_dir(out, force)
-    stage = output.open_staging(out)
+    claim = output.claim_new(out, force)
+    stage = claim.stage
     cases = [Case(c, g, k) for c, g, k in itertools.product(chibars, gdots, kappa0s)]
     rows = []
     try:
@@ -117,8 +117,10 @@ def sweep(base: str, chibars, gdots, kappa0s=(0.1, 0.0), out="results/sweep", ov
                 w.writerow({c: row.get(c, "") for c in COLUMNS})
         from .plots import regime_map
         regime_map(rows, stage / "regime_map.png", base=scn)
+        claim.publish()
     except BaseException:
-        output.discard_staging(stage)
+        claim.discard()
         raise
-    output.finish_staging(stage, out)
+    finally:
+        claim.release()
     return rows

@@ -80,11 +80,20 @@ def test_unwritable_output_directory(cli, tmp_path):
 
 
 def test_existing_output_directory_needs_force(cli, tmp_path):
-    (tmp_path / "done").mkdir()
-    r = cli("run", "homogeneous-fast", "--out", "done", "--set", "end_strain=0.1")
+    r = cli("run", "homogeneous-fast", "--out", "done", "--set", "end_strain=0.1", "--quiet")
+    assert r.returncode == 0
+    r = cli("run", "homogeneous-fast", "--out", "done", "--set", "end_strain=0.2")
     assert r.returncode == 2 and "--force" in r.stderr
-    r = cli("run", "homogeneous-fast", "--out", "done", "--set", "end_strain=0.1", "--force", "--quiet")
-    assert r.returncode == 0 and (tmp_path / "done" / "series.csv").exists()
+    r = cli("run", "homogeneous-fast", "--out", "done", "--set", "end_strain=0.2", "--force", "--quiet")
+    assert r.returncode == 0 and '"end_strain": 0.2' in (tmp_path / "done" / "summary.json").read_text()
+
+
+def test_force_replaces_only_fem_gouge_directories(cli, tmp_path):
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("a user's file")
+    r = cli("run", "homogeneous-fast", "--out", "mine", "--set", "end_strain=0.1", "--force")
+    assert r.returncode == 2 and "not created by fem_gouge" in r.stderr
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "a user's file"
 
 
 def test_show_prints_units_and_equations(cli):
