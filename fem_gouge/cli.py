@@ -91,6 +91,9 @@ def cmd_sweep(args):
     except ValueError:
         raise ParameterError("--chibar and --gdot take comma-separated numbers") from None
     out = Path(args.out) if args.out else Path("results") / "sweep"
+    if parallel.size(parallel.world()) > 1:
+        raise parallel.mark_collective(ParameterError(
+            "sweep runs its cases in processes of its own (--jobs); start it without mpirun"))
     sweep(args.base, chibars, gdots, kappa0s, out=out, overrides=_parse_sets(args.set),
           chip_ratio=args.chip_ratio, jobs=args.jobs, force=args.force,
           log=(lambda *a: None) if args.quiet else print)
