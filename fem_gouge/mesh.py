@@ -129,12 +129,13 @@ def _mesh_geo(comm, geo: Path, parameters: dict, dim: int):
     return mesh
 
 
-def read_msh(comm, path, gdim: int | None = None):
+def read_msh(comm, path, gdim: int | None = None, tdim: int | None = None):
     """A user's gmsh .msh file (with physical groups on its cells), read on rank 0 and distributed.
 
     gdim defaults to the highest dimension of the file's entities: 1 for a layer meshed as an
     interval along x, 2 for a planar layer in the x-y plane.  A 1-D mesh must lie on the x axis
-    and a 2-D one in the x-y plane."""
+    and a 2-D one in the x-y plane.  tdim: the dimension the caller needs (1 for a band, 2 for a
+    layer); a file of another one is refused on every rank (rank 0 decides and broadcasts)."""
     path = Path(path)
     if comm.rank != 0:
         err, g = comm.bcast(None, root=0)
@@ -143,7 +144,10 @@ def read_msh(comm, path, gdim: int | None = None):
         mesh, _, _ = _compat.model_to_mesh(None, comm, 0, gdim=g)
         return mesh
     with _Gmsh() as gmsh:
-        err, g = _inspect_msh(gmsh, path, gdim)
+        try:
+            err, g = _inspect_msh(gmsh, path, gdim, tdim)
+        except Exception as exc:  # noqa: BLE001  # every rank must hear the verdict
+            err, g = f"msh_file {path}: cannot inspect it: {exc}", 0
         comm.bcast((err, g), root=0)
         if err is not None:
             raise ParameterError(err)
@@ -151,7 +155,10 @@ def read_msh(comm, path, gdim: int | None = None):
     return mesh
 
 
-def _inspect_msh(gmsh, path: Path, gdim):
+_KIND_OF_DIM = {1: ("band", "an interval along x"), 2: ("layer", "a planar layer in the x-y plane")}
+
+
+def _inspect_msh(gmsh, path: Path, gdim, want_tdim=None):
     """Merge the file into the current gmsh model; (error message or None, gdim)."""
     if not path.exists():
         return f"msh_file {path}: no such file", 0
@@ -163,6 +170,10 @@ def _inspect_msh(gmsh, path: Path, gdim):
     g = gdim or tdim
     if tdim not in (1, 2):
         return f"msh_file {path}: a {tdim}-D mesh; fem_gouge needs a 1-D or 2-D one", g
+    if want_tdim is not None and tdim != want_tdim:
+        (kind, shape), (other, _) = _KIND_OF_DIM[want_tdim], _KIND_OF_DIM[tdim]
+        return (f"msh_file {path}: a {tdim}-D mesh, but kind '{kind}' needs a {want_tdim}-D one "
+                f"({shape}); {tdim}-D meshes are for kind '{other}'"), g
     if tdim not in [d for d, _ in gmsh.model.getPhysicalGroups()]:
         return (f"msh_file {path}: no physical group of dimension {tdim} (its cells); add e.g. "
                 "'Physical Curve(1) = {...};' for an interval"), g
@@ -178,7 +189,7 @@ def from_options(comm, opts, layer: bool = False):
     """The mesh of a scenario's [mesh] table (MeshOptions): its msh_file, or the graded interval
     (layer False) or the graded 2-D layer [0, W] x [-L, L] (layer True)."""
     if opts.msh_file:
-        mesh = read_msh(comm, opts.msh_file)
+        mesh = read_msh(comm, opts.msh_file, tdim=2 if layer else 1)
         lo, hi = y_extent(mesh)
         tol = 1e-9 * opts.L
         if abs(lo + opts.L) > tol or abs(hi - opts.L) > tol:
