@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import csv
 import itertools
+import math
+import numbers
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -22,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import output
+from .logs import quiet_jit_logs
 from .params import ParameterError
 from .runner import SolverError, resolve, run
 
@@ -58,8 +61,7 @@ def classify(scn, series: dict, chi_edge: float) -> str:
 def _run_case(base, overrides: dict, chip_ratio: float, case: Case, out: Path) -> dict:
     """One sweep point, in its own process (serial dolfinx on COMM_SELF)."""
     from mpi4py import MPI
-    opts = dict(overrides, chibar=case.chibar, chip=case.chibar * chip_ratio, gdot=case.gdot,
-                kappa0=case.kappa0, plots=False)
+    opts = _case_options(overrides, chip_ratio, case)
     row = dict(chibar=case.chibar, gdot=case.gdot, kappa0=case.kappa0, error="")
     t0 = time.perf_counter()
     try:
@@ -77,32 +79,72 @@ def _run_case(base, overrides: dict, chip_ratio: float, case: Case, out: Path) -
                 wall_time_s=time.perf_counter() - t0)
 
 
+def _case_options(overrides: dict, chip_ratio: float, case: Case) -> dict:
+    return dict(overrides, chibar=case.chibar, chip=case.chibar * chip_ratio, gdot=case.gdot,
+                kappa0=case.kappa0, plots=False)
+
+
 def _read_last_profile(out: Path, end: float) -> dict:
     from .plots import read_profiles
     profiles = read_profiles(out / "profiles")
     return profiles[min(profiles, key=lambda s: abs(s - end))]
 
 
+MAX_JOBS = 256      # each worker holds its own dolfinx and JIT cache (~0.3 GB)
+
+
+def check_jobs(jobs) -> int:
+    """The number of worker processes, validated: an integer in [1, MAX_JOBS]."""
+    if isinstance(jobs, bool) or not isinstance(jobs, numbers.Integral) \
+            or not 1 <= jobs <= MAX_JOBS:
+        raise ParameterError(f"--jobs {jobs!r}: give a whole number of worker processes from 1 "
+                             f"to {MAX_JOBS}")
+    return int(jobs)
+
+
 def sweep(base: str, chibars, gdots, kappa0s=(0.1, 0.0), out="results/sweep", overrides=None,
-          chip_ratio=0.125, jobs=2, force=False, log=print) -> list[dict]:
+          chip_ratio=0.125, jobs=2, force=False, log=print, verbose=False) -> list[dict]:
     """Run the grid chibars x gdots x kappa0s in `jobs` processes; write DIR/sweep.csv,
-    DIR/regime_map.png and every run's outputs in DIR/runs/<case>/."""
+    DIR/regime_map.png and every run's outputs in DIR/runs/<case>/.  Every case is validated
+    before anything runs.  verbose: let the workers' FFCx JIT log lines through
+    (fem_gouge.logs)."""
     overrides = dict(overrides or {})
-    for values, name in ((chibars, "chibar"), (gdots, "gdot")):
-        if not values or any(v <= 0 for v in values):
-            raise ParameterError(f"--{name}: give one or more positive values")
+    jobs = check_jobs(jobs)
+    for values, name in ((chibars, "chibar"), (gdots, "gdot"), (kappa0s, "kappa0")):
+        if not values or not all(isinstance(v, numbers.Real) and not isinstance(v, bool)
+                                 and (v > 0 or name == "kappa0" and v == 0) for v in values):
+            raise ParameterError(f"--{name}: give one or more "
+                                 f"{'values >= 0' if name == 'kappa0' else 'positive values'}")
+    if not (isinstance(chip_ratio, numbers.Real) and math.isfinite(chip_ratio)
+            and chip_ratio >= 0):
+        raise ParameterError(f"--chip-ratio {chip_ratio!r}: give a finite number >= 0 "
+                             "(chip = ratio x chibar)")
     scn = resolve(base, overrides)
     if scn.kind != "band":
         raise ParameterError(f"sweep needs a band scenario; {base!r} has kind {scn.kind!r}")
     end = scn.loading.end_strain
     overrides.update(profiles=(end,))
+    unique = lambda values: list(dict.fromkeys(float(v) for v in values))  # noqa: E731
+    cases = [Case(c, g, k) for c, g, k in itertools.product(unique(chibars), unique(gdots),
+                                                             unique(kappa0s))]
+    names = {}
+    for case in cases:
+        other = names.setdefault(case.name, case)
+        if other != case:
+            raise ParameterError(f"sweep cases {other.chibar!r}, {other.gdot!r} and {case.chibar!r}, "
+                                 f"{case.gdot!r} (chibar, gdot) would share the directory "
+                                 f"runs/{case.name}; give values that differ in 6 digits")
+        try:
+            scn.with_options(**_case_options(overrides, chip_ratio, case))
+        except ParameterError as exc:
+            raise ParameterError(f"sweep case {case.name}: {exc}") from None
     out = Path(out)
     output.check_output_dir(out, force)
     stage = output.open_staging(out)
-    cases = [Case(c, g, k) for c, g, k in itertools.product(chibars, gdots, kappa0s)]
     rows = []
     try:
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(cases)), mp_context=get_context("spawn"),
+                                 initializer=quiet_jit_logs, initargs=(verbose,)) as pool:
             futures = [pool.submit(_run_case, base, overrides, chip_ratio, case,
                                    stage / "runs" / case.name) for case in cases]
             for i, future in enumerate(futures, start=1):
