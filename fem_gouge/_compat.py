@@ -265,3 +265,70 @@ def first_colliding_cells(mesh, points: np.ndarray) -> np.ndarray:
 def eval_at(u, points: np.ndarray, cells: np.ndarray) -> np.ndarray:
     """Values (n, value size) of the Function u at points (n, 3) inside the local cells."""
     return u.eval(points, cells)
+
+
+# --- partition-independent numbering (checkpoints) --------------------------------------------
+def cell_name(mesh) -> str:
+    return mesh.ufl_cell().cellname()
+
+
+def _cells_by_row(adjacency) -> np.ndarray:
+    """An adjacency list of one cell type as a (cells, nodes per cell) array (0.7+: the geometry
+    dofmap is such an array already; V.dofmap.list too from 0.8)."""
+    if isinstance(adjacency, np.ndarray):
+        return adjacency.reshape(adjacency.shape[0], -1)
+    offsets = np.asarray(adjacency.offsets)
+    width = int(offsets[1] - offsets[0]) if len(offsets) > 1 else 0
+    return np.asarray(adjacency.array).reshape(-1, max(width, 1))
+
+
+def geometry_original_indices(mesh) -> np.ndarray:
+    """For each local geometry node of mesh (owned, then ghosts), its index in the input mesh
+    (the gmsh model): the same on any number of ranks (0.8+: mesh.geometry.input_global_indices,
+    unchanged)."""
+    return np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)
+
+
+def owned_geometry_nodes(mesh) -> int:
+    """Number of locally owned geometry nodes (they come first in geometry.x)."""
+    return mesh.geometry.index_map().size_local
+
+
+def geometry_coordinates(mesh) -> np.ndarray:
+    """Coordinates (local geometry nodes, 3) of the mesh nodes."""
+    return mesh.geometry.x
+
+
+def cell_geometry_nodes(mesh) -> np.ndarray:
+    """(local cells incl. ghosts, nodes per cell): local geometry node indices of each cell."""
+    return _cells_by_row(mesh.geometry.dofmap)
+
+
+def p1_global_node_indices(V) -> np.ndarray:
+    """dolfinx's global index of each local node (block) of V, owned then ghosts."""
+    im = V.dofmap.index_map
+    n = im.size_local + im.num_ghosts
+    return np.asarray(im.local_to_global(np.arange(n, dtype=np.int32)), dtype=np.int64)
+
+
+def p1_original_node_indices(V) -> np.ndarray:
+    """For each local node (block) of the P1 space V (owned, then ghosts), the input index of
+    its mesh node (geometry_original_indices): P1 dofs and the nodes of an affine mesh sit at
+    the same positions of each cell's dof lists (adios4dolfinx's mapping).  The coordinates of
+    the two are compared, so a layout that breaks this assumption fails loudly."""
+    mesh = V.mesh
+    dofs = _cells_by_row(V.dofmap.list)
+    geo = cell_geometry_nodes(mesh)
+    if dofs.shape != geo.shape:
+        raise RuntimeError(f"P1 dofs {dofs.shape} and mesh nodes {geo.shape} per cell differ: "
+                           "not a P1 space on an affine mesh")
+    im = V.dofmap.index_map
+    out = np.full(im.size_local + im.num_ghosts, -1, dtype=np.int64)
+    out[dofs.ravel()] = geometry_original_indices(mesh)[geo.ravel()]
+    if out.min(initial=0) < 0:
+        raise RuntimeError("a node of the P1 space belongs to no local cell")
+    x_dof = V.tabulate_dof_coordinates()[dofs.ravel()]
+    x_geo = geometry_coordinates(mesh)[geo.ravel()]
+    if not np.allclose(x_dof, x_geo, rtol=0, atol=1e-12 * max(1.0, np.abs(x_geo).max(initial=0))):
+        raise RuntimeError("P1 dofs and mesh nodes are not at the same positions of the cells")
+    return out
