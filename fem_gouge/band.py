@@ -233,14 +233,26 @@ class BandProblem:
 
     # --- checkpoint/restart -------------------------------------------------------------------
     def checkpoint_state(self) -> dict:
-        """The accepted state on this rank (all local entries, ghosts included)."""
+        """The accepted state on this rank, keyed by the mesh's input node numbering
+        (fem_gouge.checkpoint.Distributed: node * bs + component, the stress N_f), so that a
+        run on any number of ranks can continue it: "state" in the layout of state() (the
+        stepper's D has it), "u" and "plastic_strain" at all local nodes (ghosts included),
+        the kept Jacobian (BorderedSolver.jacobian_state) and the global scalars (collective)."""
+        from .checkpoint import Distributed
         self._sync()
-        return {"u": self._u_acc, "s": self._s_acc, "t": self.t,
-                "plastic_strain": self._values["plastic_strain"].copy(),
+        bs = self.bs
+        node = _compat.p1_original_node_indices(self.forms.V)
+        u_keys = (node[:, None] * bs + np.arange(bs)).ravel()
+        state_keys = np.append(u_keys[:self.n_f], np.full(int(self.owns_s), self.solver.N_f))
+        return {"state": Distributed(state_keys, self.state()),
+                "u": Distributed(u_keys, self._u_acc.copy()), "s": self._s_acc, "t": self.t,
+                "plastic_strain": Distributed(node[self._chi_index // bs],
+                                              self._values["plastic_strain"].copy()),
                 **self.solver.jacobian_state(), **self.energy.checkpoint_state()}
 
     def restore_state(self, data: dict):
-        """Continue from checkpoint_state() of a run on the same mesh and number of ranks."""
+        """Continue from checkpoint_state() of a run on the same mesh, its Distributed entries
+        given at this rank's keys (fem_gouge.checkpoint.restore maps them to this partition)."""
         self._u_acc = np.array(data["u"], dtype=float)
         self._s_acc, self.t = float(data["s"]), float(data["t"])
         self._set_a_cap()

@@ -305,11 +305,34 @@ class BorderedSolver:
             self._set_matrix_values(self._vals)
 
     def jacobian_state(self) -> dict:
-        """The kept Jacobian (checkpoint/restart: a resumed run continues with the same one)."""
-        return {"jacobian_K": self._K.copy(), "jacobian_h": self._K_h,
+        """The kept Jacobian (checkpoint/restart: a resumed run continues with the same one):
+        K's CSR values keyed by (row, column) in the mesh's input numbering (node * bs +
+        component, s = N_f), key = row * (N_f + 1) + column, so that another partition can
+        find its entries (fem_gouge.checkpoint.Distributed; collective)."""
+        from .checkpoint import Distributed
+        V, bs, N_f = self.forms.V, self.bs, self.N_f
+        owned = _compat.p1_original_node_indices(V)[:self.n_f // bs]
+        # input node of every dolfinx global node (the s row couples to all of them): the
+        # owned ranges of the ranks are consecutive in rank order
+        node_of = owned if self.size == 1 else np.concatenate(self.comm.allgather(owned))
+
+        def key(g):
+            out = np.full(g.shape, N_f, dtype=np.int64)
+            f = g < N_f
+            out[f] = node_of[g[f] // bs] * bs + g[f] % bs
+            return out
+
+        ai = np.asarray(self._ai, dtype=np.int64)
+        rows = np.arange(len(ai) - 1, dtype=np.int64)
+        rows = np.where(rows < self.n_f, rows + self.f0, N_f)
+        pairs = key(np.repeat(rows, np.diff(ai))) * (N_f + 1) \
+            + key(np.asarray(self._aj, dtype=np.int64))
+        return {"jacobian_K": Distributed(pairs, self._K.copy()),
+                "jacobian_h": np.nan if self._K_h is None else self._K_h,
                 "jacobian_valid": self._K_valid}
 
     def restore_jacobian_state(self, data: dict):
+        """From jacobian_state(), jacobian_K given in this rank's CSR layout."""
         self._K[:] = data["jacobian_K"]
         self._K_valid = bool(data["jacobian_valid"])
         self._K_h = None
