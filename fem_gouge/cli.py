@@ -95,7 +95,7 @@ def cmd_sweep(args):
         raise parallel.mark_collective(ParameterError(
             "sweep runs its cases in processes of its own (--jobs); start it without mpirun"))
     sweep(args.base, chibars, gdots, kappa0s, out=out, overrides=_parse_sets(args.set),
-          chip_ratio=args.chip_ratio, jobs=args.jobs, force=args.force,
+          chip_ratio=args.chip_ratio, jobs=args.jobs, force=args.force, verbose=args.verbose,
           log=(lambda *a: None) if args.quiet else print)
     if not args.quiet:
         print(f"sweep: table {out / 'sweep.csv'}, map {out / 'regime_map.png'}")
@@ -167,7 +167,12 @@ def main(argv=None) -> int:
     p_resume.add_argument("directory", help="the run's output directory")
     p_resume.add_argument("--quiet", action="store_true", help="no progress output")
     p_resume.set_defaults(func=cmd_resume)
+    for p in (p_run, p_sweep, p_resume):
+        p.add_argument("--verbose", action="store_true",
+                       help="show the log lines of FFCx's just-in-time compilation")
     args = parser.parse_args(argv)
+    from .logs import quiet_jit_logs
+    quiet_jit_logs(verbose=getattr(args, "verbose", False))
     with signals.STOP.handled():
         try:
             parallel.prepare_error_handling()
