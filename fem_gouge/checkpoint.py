@@ -88,6 +88,12 @@ def options_hash(problem, meta: dict | None = None) -> str | None:
     return None if options is None else _sha256_text(_canonical(options))
 
 
+def scenario_hash(scn) -> str:
+    """The options hash a checkpoint of a run of scn carries (what options_hash gives)."""
+    from .scenario import to_options
+    return _sha256_text(_canonical(to_options(scn)))
+
+
 _MESH_HASHES = weakref.WeakKeyDictionary()
 
 

@@ -149,14 +149,14 @@ def _lock(out: Path) -> int:
     return fd
 
 
-def _make_stage(out: Path) -> Path:
-    """The staging directory of out, created with its marker (the write is the test: as root,
-    os.access says yes to a read-only file system)."""
+def _make_stage(out: Path, identity: dict) -> Path:
+    """The staging directory of out, created with its marker holding identity (the write is the
+    test: as root, os.access says yes to a read-only file system)."""
     stage = staging_dir(out)
     try:
         stage.mkdir()
         (stage / MARKER).write_text(json.dumps({"created_by": "fem_gouge", "pid": os.getpid(),
-                                                "time": time.time()}) + "\n")
+                                                "time": time.time(), **identity}) + "\n")
     except OSError as exc:
         shutil.rmtree(stage, ignore_errors=True)
         raise ParameterError(f"output directory {out} is not writable: cannot write {stage} "
@@ -164,10 +164,19 @@ def _make_stage(out: Path) -> Path:
     return stage
 
 
-def claim_new(out: Path, force: bool) -> Claim:
+def read_marker(directory: Path) -> dict:
+    """What the marker of a directory of fem_gouge's says ({} if it cannot be read)."""
+    try:
+        return json.loads((directory / MARKER).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def claim_new(out: Path, force: bool, identity: dict | None = None) -> Claim:
     """Claim out for a new run: check it, lock it, clear what a killed run left (only if it is
-    ours and holds no checkpoint, or with force) and create the staging directory.  Every
-    refusal is a ParameterError saying why, raised before anything is written."""
+    ours and holds no checkpoint, or with force) and create the staging directory, whose marker
+    records identity (what the run is: see runner).  Every refusal is a ParameterError saying
+    why, raised before anything is written."""
     out = Path(out)
     _check_path(out)
     if out.exists():
@@ -195,7 +204,7 @@ def claim_new(out: Path, force: bool) -> Claim:
                                      f"{out}: continue it with `fem-gouge resume {out}`, or "
                                      "pass --force to discard it")
             shutil.rmtree(stage)       # what a killed run left (ours), or --force
-        stage = _make_stage(out)
+        stage = _make_stage(out, identity or {})
     except BaseException:
         os.close(fd)
         raise

@@ -26,6 +26,7 @@ class PointProblem:
     comm = None
 
     def __init__(self, scn: Scenario):
+        self.scn = scn
         self.P = scn.params
         self.gdot = scn.loading.gdot
         self.breakage = self.P.kappa0 > 0.0

@@ -184,7 +184,8 @@ def run(scn, out=None, overrides=None, force=False, quiet=False, comm=None) -> R
 def _run(scn: Scenario, out, force: bool, quiet: bool, comm) -> RunResult:
     claim = None
     if out is not None:
-        claim = parallel.agree(comm, output.claim_new, Path(out), force)
+        claim = parallel.agree(comm, output.claim_new, Path(out), force,
+                               {"options_sha256": checkpoint.scenario_hash(scn)})
     with signals.STOP.handled():
         try:
             problem = build_problem(scn, comm)
@@ -231,10 +232,17 @@ def _comm_world():
 
 
 def _read_checkpoint_meta(claim) -> dict:
+    """The checkpoint's meta.json, refused if it is not of the run its directory was made for
+    (a checkpoint copied in from another run)."""
     try:
-        return checkpoint.read_meta(claim.stage / "checkpoint")
+        meta = checkpoint.read_meta(claim.stage / "checkpoint")
     except FileNotFoundError:
         raise ParameterError(f"no checkpoint in {claim.out}") from None
+    made_for = output.read_marker(claim.stage).get("options_sha256")
+    if made_for is not None and meta.get("options_sha256") != made_for:
+        raise ParameterError(f"the checkpoint in {claim.out} is not of the run that directory "
+                             "was created for (other options): it was copied from another run")
+    return meta
 
 
 def _rewind_outputs(stage: Path, meta: dict):
