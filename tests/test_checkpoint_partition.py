@@ -195,8 +195,8 @@ def test_bad_checkpoint_is_refused_on_every_rank(tmp_path, killed, damage, n):
     series = (stage / "series.csv").read_bytes()
     r = _fem_gouge(n, tmp_path, "resume", stage.name, timeout=TIMEOUT)
     assert r.returncode == 2, r.stderr
-    assert r.stderr.count("fem-gouge: error: ") == n, r.stderr     # every rank says why
-    assert r.stderr.count(message) == n, r.stderr
+    assert r.stderr.count("fem-gouge: error: ") == 1, r.stderr     # said once, for all ranks
+    assert r.stderr.count(message) == 1, r.stderr
     assert stage.exists() and not (tmp_path / "run").exists()      # nothing was touched
     assert (stage / "series.csv").read_bytes() == series
 

@@ -110,5 +110,6 @@ def test_checkpoint_of_another_version_is_a_clear_error(cli, tmp_path):
     refused with a message, not a KeyError."""
     (tmp_path / "old" / "checkpoint").mkdir(parents=True)
     (tmp_path / "old" / "checkpoint" / "meta.json").write_text(json.dumps({"ranks": 1, "t": 1.0}))
+    (tmp_path / "old" / ".fem_gouge-run").write_text("{}")      # a run directory of ours
     r = cli("resume", "old")
     assert r.returncode == 2 and "checkpoint format 1" in r.stderr
