@@ -81,8 +81,10 @@ class Claim:
     into, and (on the process that claimed it) an OS lock held for the whole run, so that a
     second run on the same `out` is refused.  Pickled to other MPI ranks without the lock."""
 
-    def __init__(self, out: Path, stage: Path, lock_fd: int | None, replace: bool):
+    def __init__(self, out: Path, stage: Path, lock_fd: int | None, replace: bool,
+                 created: tuple = ()):
         self.out, self.stage, self.replace = out, stage, replace
+        self.created = tuple(created)     # parent directories of out this run created
         self._lock_fd = lock_fd
 
     def __getstate__(self):
@@ -109,13 +111,28 @@ class Claim:
             shutil.rmtree(self.stage, ignore_errors=True)
 
     def release(self):
-        """Remove the lock file and release the lock (a run that opened the old file before
-        the unlink finds it replaced when it gets the lock, and retries: see _lock)."""
+        """Remove the lock file and release the lock; then remove the parent directories this
+        run created if nothing else is in them (a run that left nothing leaves no empty
+        directories either)."""
         if self._lock_fd is not None:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(lock_path(self.out))
-            os.close(self._lock_fd)        # closing the descriptor releases the flock
+            _unlock(self.out, self._lock_fd)
             self._lock_fd = None
+            _remove_empty(self.created)
+
+
+def _unlock(out: Path, fd: int):
+    """Remove the lock file of out and release the lock held by fd (a run that opened the old
+    file before the unlink finds it replaced when it gets the lock, and retries: see _lock)."""
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(lock_path(out))
+    os.close(fd)        # closing the descriptor releases the flock
+
+
+def _remove_empty(directories):
+    """Remove the directories, deepest first, that are empty (os.rmdir refuses the others)."""
+    for d in directories:
+        with contextlib.suppress(OSError):
+            os.rmdir(d)
 
 
 def _lock(out: Path) -> int:
@@ -187,12 +204,18 @@ def claim_new(out: Path, force: bool, identity: dict | None = None) -> Claim:
                                  f"fem_gouge (no {MARKER} in it); --force replaces only "
                                  "fem_gouge's own output directories: remove it yourself or "
                                  "choose another name")
+    created = [p for p in (out.parent, *out.parent.parents) if not os.path.lexists(p)]
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
+        _remove_empty(created)
         raise ParameterError(f"output directory {out} is not writable: cannot create "
                              f"{out.parent} ({exc.strerror})") from None
-    fd = _lock(out)
+    try:
+        fd = _lock(out)
+    except BaseException:
+        _remove_empty(created)
+        raise
     try:
         stage = staging_dir(out)
         if stage.is_symlink() or (stage.exists() and not is_ours(stage)):
@@ -206,9 +229,10 @@ def claim_new(out: Path, force: bool, identity: dict | None = None) -> Claim:
             shutil.rmtree(stage)       # what a killed run left (ours), or --force
         stage = _make_stage(out, identity or {})
     except BaseException:
-        os.close(fd)
+        _unlock(out, fd)               # a refused run leaves no lock file behind
+        _remove_empty(created)
         raise
-    return Claim(out, stage, fd, replace=force)
+    return Claim(out, stage, fd, replace=force, created=created)
 
 
 def claim_resume(directory: Path) -> Claim:
@@ -238,7 +262,7 @@ def claim_resume(directory: Path) -> Claim:
                                      f"them (`fem-gouge resume {stage}`) or remove the other")
             os.rename(directory, stage)
     except BaseException:
-        os.close(fd)
+        _unlock(out, fd)
         raise
     return Claim(out, stage, fd, replace=False)
 
