@@ -85,6 +85,7 @@ class Claim:
                  created: tuple = ()):
         self.out, self.stage, self.replace = out, stage, replace
         self.created = tuple(created)     # parent directories of out this run created
+        self.was_published = False        # resume: the run was in DIR (not in staging)
         self._lock_fd = lock_fd
 
     def __getstate__(self):
@@ -104,6 +105,12 @@ class Claim:
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
         self.stage = self.out
+
+    def put_back(self):
+        """A resumed run that ends early goes back where it was: DIR, or the staging directory
+        a killed run left (which `fem-gouge run` then still refuses to discard unforced)."""
+        if self.was_published:
+            self.publish()
 
     def discard(self):
         """Delete the staging directory (it is ours: it holds the marker)."""
@@ -264,7 +271,9 @@ def claim_resume(directory: Path) -> Claim:
     except BaseException:
         _unlock(out, fd)
         raise
-    return Claim(out, stage, fd, replace=False)
+    claim = Claim(out, stage, fd, replace=False)
+    claim.was_published = directory != stage
+    return claim
 
 
 class SeriesWriter:

@@ -219,8 +219,8 @@ def resume(directory, quiet=False, comm=None) -> RunResult:
             checkpoint.restore(ckpt, comm, stepper, problem)
             parallel.agree(comm, _rewind_outputs, claim.stage, meta)
         except BaseException:
-            if parallel.rank(agreeing) == 0:    # back as it was: DIR with its checkpoint
-                claim.publish()
+            if parallel.rank(agreeing) == 0:    # back as it was, with its checkpoint
+                claim.put_back()
                 claim.release()
             raise
         return _execute(scn, problem, stepper, claim, comm, quiet, prior=meta)
@@ -324,7 +324,7 @@ def _abandon(exc, claim, writers, rank, prior):
     if claim is None or rank != 0:
         return
     if prior is not None:
-        claim.publish()
+        claim.put_back()
         exc.kept = claim.out
     elif output.has_checkpoint(claim.stage) and not isinstance(exc, SolverError):
         exc.kept = claim.out
