@@ -61,8 +61,19 @@ def _run_arguments(args):
         overrides["profiles"] = scenario_mod.parse_value("profiles", args.profiles)
     if args.checkpoint_every is not None:
         overrides["checkpoint_every"] = args.checkpoint_every
-    out = Path(args.out) if args.out else Path("results") / scn.name
+    out = _out_path(args.out, Path("results") / scn.name)
     return scn, overrides, out
+
+
+def _out_path(text, default: Path) -> Path:
+    """The --out directory (default when not given; an empty --out '' is refused, not read as
+    "not given")."""
+    from .params import ParameterError
+    if text is None:
+        return default
+    if not text.strip():
+        raise ParameterError(f"--out {text!r}: an empty path; give the output directory")
+    return Path(text)
 
 
 def cmd_run(args):
@@ -90,7 +101,7 @@ def cmd_sweep(args):
         chibars, gdots = floats(args.chibar), floats(args.gdot)
     except ValueError:
         raise ParameterError("--chibar and --gdot take comma-separated numbers") from None
-    out = Path(args.out) if args.out else Path("results") / "sweep"
+    out = _out_path(args.out, Path("results") / "sweep")
     if parallel.size(parallel.world()) > 1:
         raise parallel.mark_collective(ParameterError(
             "sweep runs its cases in processes of its own (--jobs); start it without mpirun"))
@@ -129,8 +140,20 @@ def _exit(exc: BaseException) -> int:
     return parallel.leave(code, text, parallel.is_collective(exc))
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors are one line like every other bad input, `fem-gouge: error: ...`
+    with exit code 2 (printed once under mpirun: every rank parses the same arguments)."""
+
+    def error(self, message):
+        where = self.prog.removeprefix("fem-gouge").strip()
+        if parallel.launcher_rank() == 0:
+            print(f"fem-gouge: error: {where + ': ' if where else ''}{message} "
+                  f"(see `{self.prog} --help`)", file=sys.stderr, flush=True)
+        sys.exit(EXIT_BAD_INPUT)
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="fem-gouge", description=__doc__.split(":")[0])
+    parser = _Parser(prog="fem-gouge", description=__doc__.split(":")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="list the built-in scenarios").set_defaults(func=cmd_list)
     p_show = sub.add_parser("show", help="print a scenario's resolved options with units")

@@ -32,6 +32,14 @@ def launched_by_mpi() -> bool:
     return any(v in os.environ for v in _LAUNCHER_VARIABLES)
 
 
+def launcher_rank() -> int:
+    """This process's rank as its MPI launcher tells it (0 if none), without loading MPI."""
+    for variable in ("OMPI_COMM_WORLD_RANK", "PMIX_RANK", "PMI_RANK"):
+        if variable in os.environ:
+            return int(os.environ[variable])
+    return 0
+
+
 def world():
     """COMM_WORLD when started by an MPI launcher (or once mpi4py is loaded), else None."""
     if launched_by_mpi() or "mpi4py.MPI" in sys.modules:
