@@ -19,12 +19,20 @@ class ParameterError(ValueError):
 _BOUNDS = re.compile(r"^\s*([\[(])\s*([^,\s]+)\s*,\s*([^,\s]+)\s*([\])])\s*$")
 
 
+def _bound(text: str):
+    try:
+        return int(text)             # exact, for integer options
+    except ValueError:
+        return float(text)
+
+
 def _parse_bounds(text: str) -> dict:
-    """'(0, 0.1]' -> lo, hi (floats, +-inf allowed) and whether each end is open."""
+    """'(0, 0.1]' -> lo, hi (ints or floats, +-inf allowed), whether each end is open, and the
+    texts for messages."""
     m = _BOUNDS.match(text)
     if m is None:
         raise ValueError(f"bad bounds {text!r}: expected e.g. '(0, 0.1]'")
-    lo, hi = float(m.group(2)), float(m.group(3))
+    lo, hi = _bound(m.group(2)), _bound(m.group(3))
     if not lo <= hi:
         raise ValueError(f"bad bounds {text!r}: lower above upper")
     return dict(lo=lo, hi=hi, lo_open=m.group(1) == "(", hi_open=m.group(4) == ")",
@@ -41,15 +49,17 @@ def _p(default, symbol, unit, eq, doc, check="positive", choices=None, bounds=No
     """A documented field.
 
     check: 'positive' (the default: bounds '(0, inf)'), 'nonnegative' ('[0, inf)'), 'bounds'
-    (give them), 'vft' (NaN: not set; otherwise within bounds), 'choice' (one of `choices`) or
-    'any' (type only: bools, strings, and file names, with `suffix` their extension).  bounds: an interval '(lo, hi]' with ( ) open and
-    [ ] closed ends, inf allowed; it applies to every element of a list option.  why, why_lo:
-    the reason for the upper and the lower bound, given in the error message of a value beyond
-    it (a lower bound of 0 needs none)."""
-    meta = dict(symbol=symbol, unit=unit, eq=eq, doc=doc, check=check, choices=choices, why=why,
-                why_lo=why_lo, suffix=suffix)
+    (implied by giving bounds), 'vft' (NaN: not set; otherwise within bounds), 'choice' (one of
+    `choices`) or 'any' (type only: bools, and file names with the extension `suffix`).
+    bounds: an interval '(lo, hi]' with ( ) open and [ ] closed ends, inf allowed; it applies
+    to every element of a list option.  why, why_lo: the reason for the upper and the lower
+    bound, given in the error message of a value beyond it (a lower bound of 0 needs none)."""
+    if bounds is not None and check in _DEFAULT_BOUNDS:
+        check = "bounds"
     if bounds is None and check in _DEFAULT_BOUNDS:
         bounds = _DEFAULT_BOUNDS[check]
+    meta = dict(symbol=symbol, unit=unit, eq=eq, doc=doc, check=check, choices=choices, why=why,
+                why_lo=why_lo, suffix=suffix)
     if bounds is not None:
         meta.update(_parse_bounds(bounds))
     elif check in ("bounds", "vft"):
@@ -190,12 +200,13 @@ def _number(f: dataclasses.Field, value, wants_int: bool, shown=None):
     if math.isnan(value) or math.isinf(value):
         raise ParameterError(f"{name} = {shown!r}: expected a finite number")
     lo, hi = meta["lo"], meta["hi"]
+    which = "" if shown is value else f"{value!r} "        # the element of a list
     if value < lo or (meta["lo_open"] and value == lo):
-        raise ParameterError(f"{name} = {shown!r}: must be {'>' if meta['lo_open'] else '>='} "
-                             f"{meta['lo_text']}{_why(f, 'lo')}")
+        raise ParameterError(f"{name} = {shown!r}: {which}must be "
+                             f"{'>' if meta['lo_open'] else '>='} {meta['lo_text']}{_why(f, 'lo')}")
     if value > hi or (meta["hi_open"] and value == hi):
-        raise ParameterError(f"{name} = {shown!r}: must be {'<' if meta['hi_open'] else '<='} "
-                             f"{meta['hi_text']}{_why(f, 'hi')}")
+        raise ParameterError(f"{name} = {shown!r}: {which}must be "
+                             f"{'<' if meta['hi_open'] else '<='} {meta['hi_text']}{_why(f, 'hi')}")
     return value
 
 
@@ -265,11 +276,11 @@ def value_range(f: dataclasses.Field) -> str:
     if kind == "bool":
         return "true | false"
     if kind == "file":
-        return f"a {meta.get('suffix') or ''} file, or empty for none".replace("a  file", "a file")
+        return f"a {meta.get('suffix') or 'file'} name, or empty for none"
     if kind == "str" or "range" not in meta:
         return ""
     if kind == "tuple":
-        return f"up to {MAX_LIST} values in {meta['range']}"
+        return f"values in {meta['range']}, at most {MAX_LIST}"
     text = meta["range"]
     if kind == "int":
         text += ", an integer"

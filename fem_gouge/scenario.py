@@ -40,6 +40,7 @@ STRAIN_STEP_WHY = "a step is a fraction of the unit strain scale; a larger one s
 LENGTH_MAX = "1e4"
 LENGTH_WHY = "a gouge layer is at most ~1 km thick"
 COUNT_MAX = "1e9"
+MAX_CORRELATION = 10.0    # correlation_length / W: beyond ~17 the random field's modes underflow
 MIN_LANDING = 1e-9        # relative to the time: a shorter landing step is round-off
 
 
@@ -65,8 +66,8 @@ class InitialChi:
     chip: float = _p(0.0, "chi_p", "1", "eq:x_init", "amplitude of the sech perturbation",
                      bounds="[0, 1)", why="chibar + chip must stay below chi_hat0 < 1")
     k: float = _p(10.0, "k", "1", "eq:x_init", "perturbation sharpness: width L/k",
-                  bounds="(0, 1e6]", why="a width below L/1e6 is below the finest mesh allowed "
-                                         "(2L/h_min <= 5e6 cells)")
+                  bounds="(0, 700]", why="sech(k y / L) = 1/cosh overflows at the edges |y| = L "
+                                        "for k > 710")
     perturbation: str = _p("none", "-", "-", "eq:x_init", "2-D layer: the sech term times "
                            "1 + amplitude p(x), p a 'cosine' mode or a 'random' field (unit "
                            "variance)",
@@ -78,8 +79,8 @@ class InitialChi:
     seed: int = _p(0, "-", "-", "-", "random perturbation: seed of its Fourier coefficients",
                    bounds=f"[0, {2**63 - 1}]", why="a seed is a 64-bit integer (TOML's range)")
     correlation_length: float = _p(0.1, "ell", "m", "-", "random perturbation: correlation "
-                                   "length of its Gaussian covariance exp(-dx^2/ell^2) (refused "
-                                   "if it needs more than 1e5 Fourier modes on W)")
+                                   "length of its Gaussian covariance exp(-dx^2/ell^2) (at most "
+                                   "10 W; refused if it needs more than 1e5 Fourier modes on W)")
 
     def __post_init__(self):
         validate_fields(self)
@@ -90,10 +91,13 @@ class MeshOptions:
     L: float = _p(1.0, "L", "m", "eq:sdot2", "half-width of the layer: y in [-L, L]",
                   bounds=f"(0, {LENGTH_MAX}]", why=LENGTH_WHY)
     h_min: float = _p(2e-3, "h_min", "m", "-", "finest cell size, in the fine zone around y = 0 "
-                      "(h_min <= h_max <= L)")
-    h_max: float = _p(2e-2, "h_max", "m", "-", "coarsest cell size, far from the band")
+                      "(h_min <= h_max <= L)", bounds=f"(0, {LENGTH_MAX}]",
+                      why="a cell is at most L")
+    h_max: float = _p(2e-2, "h_max", "m", "-", "coarsest cell size, far from the band",
+                      bounds=f"(0, {LENGTH_MAX}]", why="a cell is at most L")
     fine_width: float = _p(0.3, "fine_width", "m", "-",
-                           "half-width of the zone |y| < fine_width meshed at h_min (< L)")
+                           "half-width of the zone |y| < fine_width meshed at h_min (< L)",
+                           bounds=f"(0, {LENGTH_MAX})", why="the fine zone lies inside the layer")
     W: float = _p(0.5, "W", "m", "-", "2-D layer: length along the slip direction, x in [0, W]",
                   bounds=f"(0, {LENGTH_MAX}]", why="a layer longer than 10 km is a fault, not a "
                                                    "sample")
@@ -135,8 +139,7 @@ class SolverOptions:
                                   bounds="(0, 1]", why=STRAIN_STEP_WHY)
     dt_max_strain: float = _p(5e-3, "-", "1", "-", "largest step, as strain gdot dt",
                               bounds="(0, 1]", why=STRAIN_STEP_WHY)
-    dt_min: float = _p(1e-12, "-", "s", "-", "step floor: below it the run stops with an error "
-                       "(must be below the first step)")
+    dt_min: float = _p(1e-12, "-", "s", "-", "step floor: below it the run stops with an error")
     fixed_dt: bool = _p(False, "-", "-", "-", "constant dt = min(dt_initial_strain, dt_max_strain)"
                         "/gdot, no error control",
                         check="any")
@@ -219,15 +222,16 @@ class Scenario:
                 "chi_hat0, so a gouge starting at or above it only compacts, with no strain "
                 "softening and no shear band (lower chibar or chip, or raise chi_hat0; see "
                 "docs/model.md)")
+        if self.kind == "layer" and ini.perturbation == "random" \
+                and ini.correlation_length > MAX_CORRELATION * self.mesh.W:
+            raise ParameterError(
+                f"correlation_length = {ini.correlation_length:g} m exceeds {MAX_CORRELATION:g} W "
+                f"= {MAX_CORRELATION * self.mesh.W:g} m: the spectrum of the random p(x) "
+                "underflows (every mode's amplitude exp(-(pi m ell / W)^2 / 8) is 0); over the "
+                "layer such a field is a smooth tilt, not a random one")
         sol, g = self.solver, self.loading.gdot
         if not math.isfinite(self.loading.end_strain / g):
             raise ParameterError(f"gdot = {g!r}: the run time end_strain/gdot overflows")
-        first = min(sol.dt_initial_strain, sol.dt_max_strain) / g
-        if not sol.dt_min < first:
-            raise ParameterError(
-                f"dt_min = {sol.dt_min:g} s is not below the first step "
-                f"min(dt_initial_strain, dt_max_strain)/gdot = {first:.3g} s: the run would stop "
-                "at once")
         # the steps land on every output strain (runner.milestone_strains) and on end_strain:
         # each landing step must be a step the stepper can take
         end = self.loading.end_strain
