@@ -1,6 +1,8 @@
-"""Meshes of the gouge layer: the graded interval [-L, L] (gmsh source meshes/interval.geo), the
-graded 2-D layer [0, W] x [-L, L] (meshes/layer.geo) and a user's gmsh .msh file.  Meshes are
-made (or read) by gmsh on rank 0 and distributed by dolfinx.
+"""Meshes of the gouge layer: the graded interval [-L, L] (gmsh source interval.geo), the graded
+2-D layer [0, W] x [-L, L] (layer.geo) and a user's gmsh .msh file.  Meshes are made (or read) by
+gmsh on rank 0 and distributed by dolfinx.  The .geo sources are package data in
+fem_gouge/meshes/, found through importlib.resources like the built-in scenarios, so an
+installed wheel meshes as the source tree does.
 
     mesh = interval_mesh(comm, L=1.0, h_min=2e-3, h_max=2e-2, fine_width=0.3)
     mesh = layer_mesh(comm, W=0.5, L=1.0, h_min=1e-2, nx=50, cell_type="quadrilateral")
@@ -13,6 +15,7 @@ x[1] on a 2-D layer (see `y_axis`).
 """
 from __future__ import annotations
 
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +24,7 @@ from mpi4py import MPI
 from . import _compat
 from .params import ParameterError
 
-MESH_DIR = Path(__file__).resolve().parent.parent / "meshes"
+MESH_DIR = Path(str(resources.files("fem_gouge") / "meshes"))
 INTERVAL_GEO = MESH_DIR / "interval.geo"
 LAYER_GEO = MESH_DIR / "layer.geo"
 
@@ -68,8 +71,8 @@ class _Gmsh:
 
 def interval_mesh(comm=MPI.COMM_WORLD, L: float = 1.0, h_min: float = 2e-3, h_max: float = 2e-2,
                   fine_width: float = 0.3, geo: Path = INTERVAL_GEO):
-    """Graded mesh of [-L, L] from meshes/interval.geo: h_min in |y| < fine_width, h_max far out,
-    y = 0 a vertex.  Made on rank 0, distributed over comm."""
+    """Graded mesh of [-L, L] from fem_gouge/meshes/interval.geo: h_min in |y| < fine_width,
+    h_max far out, y = 0 a vertex.  Made on rank 0, distributed over comm."""
     check_interval_options(L, h_min, h_max, fine_width)
     return _mesh_geo(comm, geo, dict(L=L, h_min=h_min, h_max=h_max, fine_width=fine_width), dim=1)
 
@@ -80,7 +83,8 @@ CELL_TYPES = ("triangle", "quadrilateral")
 def layer_mesh(comm=MPI.COMM_WORLD, W: float = 0.5, L: float = 1.0, h_min: float = 1e-2,
                h_max: float = 5e-2, fine_width: float = 0.3, nx: int = 0,
                cell_type: str = "triangle", geo: Path = LAYER_GEO):
-    """Mesh of the layer [0, W] x [-L, L] from meshes/layer.geo, graded in y as interval_mesh.
+    """Mesh of the layer [0, W] x [-L, L] from fem_gouge/meshes/layer.geo, graded in y as
+    interval_mesh.
 
     nx > 0: structured, the graded interval extruded along x in nx layers (so every vertical line
     of nodes is the 1-D mesh and an x-independent state is exactly representable); nx = 0:
@@ -105,8 +109,8 @@ def _mesh_geo(comm, geo: Path, parameters: dict, dim: int):
     """Mesh the gmsh source `geo` (its ONELAB Parameters/<name> set from `parameters`) in
     dimension dim on rank 0 and distribute it over comm."""
     if not Path(geo).exists():
-        raise ParameterError(f"gmsh source {geo} not found (fem_gouge must run from its source "
-                             "tree or have meshes/ installed beside the package)")
+        raise ParameterError(f"gmsh source {geo} not found (the built-in ones are package data "
+                             "in fem_gouge/meshes/: is the installation complete?)")
     ok, err = True, ""
     if comm.rank == 0:
         with _Gmsh() as gmsh:

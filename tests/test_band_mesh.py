@@ -1,4 +1,4 @@
-"""The graded interval mesh (meshes/interval.geo) and reading a user's .msh file."""
+"""The graded interval mesh (fem_gouge/meshes/interval.geo) and reading a user's .msh file."""
 import numpy as np
 import pytest
 from mpi4py import MPI

@@ -1,6 +1,6 @@
-"""The graded 2-D layer mesh (meshes/layer.geo): structured meshes carry the 1-D interval mesh on
-every vertical line, unstructured ones are graded toward y = 0, quadrilaterals, bad options, and
-a user's layer .msh file."""
+"""The graded 2-D layer mesh (fem_gouge/meshes/layer.geo): structured meshes carry the 1-D
+interval mesh on every vertical line, unstructured ones are graded toward y = 0, quadrilaterals,
+bad options, and a user's layer .msh file."""
 import numpy as np
 import pytest
 from mpi4py import MPI
