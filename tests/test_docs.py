@@ -51,3 +51,10 @@ def test_readme_numbers_are_what_the_code_gives():
                       (ROOT / "README.md").read_text(), flags=re.S).group(1)
     assert block.strip() == r.stdout.strip(), \
         "README's numbers are stale: run `.venv/bin/python demos/paper_numbers.py --write-readme`"
+
+
+def test_layout_names_every_module():
+    """The README's Layout section is drawn from the tree: every module of the package is in it."""
+    layout = (ROOT / "README.md").read_text().split("## Layout")[1]
+    modules = sorted(p.name for p in (ROOT / "fem_gouge").glob("*.py") if p.name != "__init__.py")
+    assert [m for m in modules if m not in layout] == []
