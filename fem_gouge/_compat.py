@@ -304,13 +304,6 @@ def cell_geometry_nodes(mesh) -> np.ndarray:
     return _cells_by_row(mesh.geometry.dofmap)
 
 
-def p1_global_node_indices(V) -> np.ndarray:
-    """dolfinx's global index of each local node (block) of V, owned then ghosts."""
-    im = V.dofmap.index_map
-    n = im.size_local + im.num_ghosts
-    return np.asarray(im.local_to_global(np.arange(n, dtype=np.int32)), dtype=np.int64)
-
-
 def p1_original_node_indices(V) -> np.ndarray:
     """For each local node (block) of the P1 space V (owned, then ghosts), the input index of
     its mesh node (geometry_original_indices): P1 dofs and the nodes of an affine mesh sit at
@@ -327,7 +320,7 @@ def p1_original_node_indices(V) -> np.ndarray:
     out[dofs.ravel()] = geometry_original_indices(mesh)[geo.ravel()]
     if out.min(initial=0) < 0:
         raise RuntimeError("a node of the P1 space belongs to no local cell")
-    x_dof = V.tabulate_dof_coordinates()[dofs.ravel()]
+    x_dof = dof_coordinates(V)[dofs.ravel()]
     x_geo = geometry_coordinates(mesh)[geo.ravel()]
     if not np.allclose(x_dof, x_geo, rtol=0, atol=1e-12 * max(1.0, np.abs(x_geo).max(initial=0))):
         raise RuntimeError("P1 dofs and mesh nodes are not at the same positions of the cells")

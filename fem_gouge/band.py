@@ -248,7 +248,7 @@ class BandProblem:
                 "u": Distributed(u_keys, self._u_acc.copy()), "s": self._s_acc, "t": self.t,
                 "plastic_strain": Distributed(node[self._chi_index // bs],
                                               self._values["plastic_strain"].copy()),
-                **self.solver.jacobian_state(), **self.energy.checkpoint_state()}
+                **self.solver.jacobian_state(node), **self.energy.checkpoint_state()}
 
     def restore_state(self, data: dict):
         """Continue from checkpoint_state() of a run on the same mesh, its Distributed entries

@@ -73,23 +73,9 @@ def _meta_digest(meta: dict) -> str:
     return _sha256_text(_canonical({k: v for k, v in meta.items() if k != "meta_sha256"}))
 
 
-def _options(problem, meta: dict | None):
-    """The resolved options of the problem (scenario.to_options), or for a problem that does not
-    keep its scenario (PointProblem: it is built from the checkpoint's) the checkpoint's."""
-    scn = getattr(problem, "scn", None)
-    if scn is not None:
-        from .scenario import to_options
-        return to_options(scn)
-    return (meta or {}).get("scenario")
-
-
-def options_hash(problem, meta: dict | None = None) -> str | None:
-    options = _options(problem, meta)
-    return None if options is None else _sha256_text(_canonical(options))
-
-
 def scenario_hash(scn) -> str:
-    """The options hash a checkpoint of a run of scn carries (what options_hash gives)."""
+    """sha256 of the resolved options of scn (scenario.to_options): what a checkpoint of a run
+    of scn carries, and what a run directory's marker records (fem_gouge.output)."""
     from .scenario import to_options
     return _sha256_text(_canonical(to_options(scn)))
 
@@ -183,7 +169,7 @@ def save(directory: Path, comm, stepper, problem, meta: dict):
     entries = _all_entries(stepper, problem)
     dist = {k: (v.keys, v.values) for k, v in entries.items() if isinstance(v, Distributed)}
     gathered = _gather(comm, dist)
-    options_sha = options_hash(problem, meta)
+    options_sha = scenario_hash(problem.scn)
     mesh_sha = _problem_mesh_hash(problem, comm)
     error = None
     if rank == 0:
@@ -366,7 +352,7 @@ def restore(directory: Path, comm, stepper, problem):
     if rank == 0:
         try:
             meta = read_meta(directory)
-            _check_problem(directory, meta, problem, options_hash(problem, meta), mesh_sha)
+            _check_problem(directory, meta, problem, scenario_hash(problem.scn), mesh_sha)
             data = _load_data(directory, meta)
             missing = [k for k in entries if k not in layout and k not in data]
             if missing:

@@ -304,14 +304,15 @@ class BorderedSolver:
             self._K_h = h
             self._set_matrix_values(self._vals)
 
-    def jacobian_state(self) -> dict:
+    def jacobian_state(self, input_nodes: np.ndarray) -> dict:
         """The kept Jacobian (checkpoint/restart: a resumed run continues with the same one):
         K's CSR values keyed by (row, column) in the mesh's input numbering (node * bs +
         component, s = N_f), key = row * (N_f + 1) + column, so that another partition can
-        find its entries (fem_gouge.checkpoint.Distributed; collective)."""
+        find its entries (fem_gouge.checkpoint.Distributed; collective).  input_nodes: the
+        input index of each local node of forms.V (_compat.p1_original_node_indices)."""
         from .checkpoint import Distributed
-        V, bs, N_f = self.forms.V, self.bs, self.N_f
-        owned = _compat.p1_original_node_indices(V)[:self.n_f // bs]
+        bs, N_f = self.bs, self.N_f
+        owned = input_nodes[:self.n_f // bs]
         # input node of every dolfinx global node (the s row couples to all of them): the
         # owned ranges of the ranks are consecutive in rank order
         node_of = owned if self.size == 1 else np.concatenate(self.comm.allgather(owned))
