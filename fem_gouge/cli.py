@@ -127,7 +127,7 @@ def _exit(exc: BaseException) -> int:
     elif isinstance(exc, SolverError):
         code, text = EXIT_SOLVER, f"fem-gouge: solver error: {exc}{resumable}"
     elif isinstance(exc, RunInterrupted):
-        code = 128 + int(exc.signum) if exc.signum else signals.STOP.exit_code
+        code = signals.exit_code(exc.signum or signals.STOP.signum)
         text = f"fem-gouge: {exc}"
     elif isinstance(exc, KeyboardInterrupt):
         code = signals.STOP.exit_code
@@ -200,9 +200,9 @@ def main(argv=None) -> int:
         try:
             parallel.prepare_error_handling()
             args.func(args)
-        except BaseException as exc:   # SystemExit included: argparse inside agree()
-            if isinstance(exc, SystemExit):
-                raise
+        except SystemExit:             # argparse's exit, also from inside agree()
+            raise
+        except BaseException as exc:
             return _exit(exc)
     return 0
 

@@ -37,6 +37,7 @@ UNITS = {
 
 MARKER = ".fem_gouge-run"     # in every directory fem_gouge created: only those it deletes
 NAME_MAX = 255                 # longest file name on the file systems we know
+LONGEST_NAME = NAME_MAX - len("..partial")    # so that .<name>.partial still fits
 
 
 def staging_dir(out: Path) -> Path:
@@ -62,9 +63,9 @@ def _check_path(out: Path, what: str = "output directory"):
     if not out.name or out.name in (".", ".."):
         raise ParameterError(f"{what} {out}: the working directory or one of its ancestors; "
                              "give a new directory name")
-    if len(out.name.encode()) + len(".partial") + 1 > NAME_MAX:
+    if len(out.name.encode()) > LONGEST_NAME:
         raise ParameterError(f"{what} {out}: the name is too long ({len(out.name)} characters; "
-                             f"at most {NAME_MAX - 9})")
+                             f"at most {LONGEST_NAME})")
     if out.is_symlink():
         raise ParameterError(f"{what} {out} is a symbolic link; give the directory it points "
                              "to, or a new name")
@@ -82,10 +83,10 @@ class Claim:
     second run on the same `out` is refused.  Pickled to other MPI ranks without the lock."""
 
     def __init__(self, out: Path, stage: Path, lock_fd: int | None, replace: bool,
-                 created: tuple = ()):
+                 created: tuple = (), was_published: bool = False):
         self.out, self.stage, self.replace = out, stage, replace
         self.created = tuple(created)     # parent directories of out this run created
-        self.was_published = False        # resume: the run was in DIR (not in staging)
+        self.was_published = was_published   # resume: the run was in DIR (not in staging)
         self._lock_fd = lock_fd
 
     def __getstate__(self):
@@ -271,9 +272,7 @@ def claim_resume(directory: Path) -> Claim:
     except BaseException:
         _unlock(out, fd)
         raise
-    claim = Claim(out, stage, fd, replace=False)
-    claim.was_published = directory != stage
-    return claim
+    return Claim(out, stage, fd, replace=False, was_published=directory != stage)
 
 
 class SeriesWriter:

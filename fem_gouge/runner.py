@@ -289,22 +289,21 @@ def _execute(scn, problem, stepper, claim, comm, quiet, prior) -> RunResult:
     except BaseException as exc:
         _abandon(exc, claim, writers, rank, prior)
         raise
+    strain = stepper.state.t * scn.loading.gdot
     with stop.finishing():
         wall = time.perf_counter() - t_wall + (prior or {}).get("wall_time_s", 0.0)
         for w in writers:
             w.close()
+        stats = problem.stats()
         if claim is None:
             if status == "interrupted":
-                raise parallel.mark_collective(RunInterrupted(None, stepper.state.t
-                                                              * scn.loading.gdot, stop.signum))
+                raise parallel.mark_collective(RunInterrupted(None, strain, stop.signum))
             return RunResult(scenario=scn, series=series, out=None,
-                             summary=_summary(scn, problem, stepper, series, wall, status))
+                             summary=_summary(scn, stepper, stats, series, wall, status))
         if status == "interrupted":
             _save_checkpoint(scn, problem, stepper, stage, comm, wall)
-        stats = problem.stats()
         summary, full = parallel.agree(comm, _finish, scn, stepper, stats, claim, series, wall,
                                        status, from_file=prior is not None or series is None)
-    strain = stepper.state.t * scn.loading.gdot
     if status == "interrupted":
         raise parallel.mark_collective(RunInterrupted(claim.out, strain, stop.signum))
     if stop.signum is not None:        # arrived while the results were written: they are whole
@@ -340,7 +339,7 @@ def _finish(scn, stepper, stats, claim, series, wall, status, from_file) -> tupl
     stage = claim.stage
     try:
         full = output.read_series(stage / "series.csv") if from_file else series
-        summary = _summary_from(scn, stepper, stats, full, wall, status)
+        summary = _summary(scn, stepper, stats, full, wall, status)
         output.write_json(stage / "summary.json", summary)
         if scn.output.plots and status == "complete":
             from . import plots
@@ -422,11 +421,7 @@ def _file_callbacks(scn, problem, stepper, stage: Path, rank: int, comm, prior):
     return on_step, writers, needs_state
 
 
-def _summary(scn, problem, stepper, series, wall, status) -> dict:
-    return _summary_from(scn, stepper, problem.stats(), series, wall, status)
-
-
-def _summary_from(scn, stepper, stats, series, wall, status) -> dict:
+def _summary(scn, stepper, stats, series, wall, status) -> dict:
     st = stepper.state
     columns = list(series)
     return {

@@ -35,12 +35,7 @@ class StopRequest:
 
     @property
     def exit_code(self) -> int:
-        """The shell's code for death by the signal: 130 for SIGINT, 143 for SIGTERM."""
-        return 128 + int(self.signum or signal.SIGINT)
-
-    @property
-    def name(self) -> str:
-        return signal.Signals(self.signum or signal.SIGINT).name
+        return exit_code(self.signum)
 
     @contextlib.contextmanager
     def handled(self):
@@ -70,6 +65,12 @@ class StopRequest:
             yield
         finally:
             self._finishing = False
+
+
+def exit_code(signum) -> int:
+    """The shell's code for death by the signal: 130 for SIGINT (also when signum is None: a
+    KeyboardInterrupt from elsewhere), 143 for SIGTERM."""
+    return 128 + int(signum or signal.SIGINT)
 
 
 STOP = StopRequest()
