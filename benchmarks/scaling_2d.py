@@ -83,7 +83,7 @@ def band_state(path: Path, h: float):
 def run_case(args):
     """One (cells, ranks, solver) case: repeats x steps from the extruded band state."""
     from mpi4py import MPI
-    from fem_gouge import _compat, scenario
+    from fem_gouge import compat, scenario
     from fem_gouge import mesh as mesh_mod
     from fem_gouge.band import BandProblem
     comm = MPI.COMM_WORLD
@@ -95,8 +95,8 @@ def run_case(args):
     mesh = mesh_mod.layer_mesh(comm, W, L, h, h, scn.mesh.fine_width, nx, "triangle")
     prob = BandProblem(scn, comm=comm, mesh=mesh)
     fm, bs = prob.forms, prob.bs
-    y = _compat.dof_coordinates(fm.V)[:, 1]
-    u0 = _compat.values(fm.u).copy()
+    y = compat.dof_coordinates(fm.V)[:, 1]
+    u0 = compat.values(fm.u).copy()
     u0[0::bs] = np.interp(y, state["y"], state["chi"])
     u0[1::bs] = np.interp(y, state["y"], state["a"])
     s0 = float(state["s"])
@@ -135,7 +135,7 @@ def run_case(args):
     rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     rss = comm.gather(rss_kb / 1024.0, root=0)
     if comm.rank == 0:
-        out = dict(cells=_compat.num_cells_global(mesh), unknowns=prob.solver.N, h=h, nx=nx,
+        out = dict(cells=compat.num_cells_global(mesh), unknowns=prob.solver.N, h=h, nx=nx,
                    ranks=comm.size, solver=args.solver, steps=args.steps, repeats=args.repeats,
                    dt=dt, step_times_s=times, median_step_s=float(np.median(times)),
                    min_step_s=float(np.min(times)),

@@ -24,14 +24,14 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from . import _compat
+from . import compat
 from . import laws
 from . import layer as layer_mod
 from . import mesh as mesh_mod
 from .energy import ENERGY_COLUMNS, EnergyBudget, local_rates
 from .forms import BandForms, initial_chi
 from .params import ParameterError
-from .point import A_ROUNDOFF, S_MAGNITUDE_FLOOR
+from .problem import A_ROUNDOFF, S_MAGNITUDE_FLOOR
 from .solver import BorderedSolver, NewtonOptions
 from .widths import level_set_width
 
@@ -62,22 +62,22 @@ class BandProblem:
         self.L = scn.mesh.L
         self.forms = fm = BandForms(self.P, self.mesh, scn.loading.gdot)
         self.solver = BorderedSolver(fm, NewtonOptions.from_solver_options(scn.solver))
-        self.bs = _compat.block_size(fm.V)
+        self.bs = compat.block_size(fm.V)
         self.n_f = self.solver.n_f
         self.owns_s = bool(self.solver.n_s)
 
         # initial state: eq:x_init (on a 2-D layer modulated along x), a = a0, s = s_init
-        xy = _compat.dof_coordinates(fm.V)
+        xy = compat.dof_coordinates(fm.V)
         y = xy[:, mesh_mod.y_axis(self.mesh)]
         ini = scn.initial
-        u = _compat.values(fm.u)
+        u = compat.values(fm.u)
         u[0::self.bs] = initial_chi(ini.chibar, ini.chip, ini.k, self.L, y,
                                     layer_mod.modulation(ini, self.mesh, xy[:, 0]))
         if fm.evolve_a:
             u[1::self.bs] = self.P.a0
-        _compat.values(fm.u_n)[:] = u
-        _compat.set_constant(fm.s, scn.loading.s_init)
-        _compat.set_constant(fm.s_n, scn.loading.s_init)
+        compat.values(fm.u_n)[:] = u
+        compat.set_constant(fm.s, scn.loading.s_init)
+        compat.set_constant(fm.s_n, scn.loading.s_init)
         self._u_acc = u.copy()               # accepted state: all local entries incl. ghosts
         self._s_acc = float(scn.loading.s_init)
         self._set_a_cap()
@@ -88,15 +88,15 @@ class BandProblem:
 
         # output: scalar P1 functions; the vertex rule makes every field a nodal law of the
         # nodal unknowns, so they are set from the state without interpolation
-        self.Q, nodes = _compat.p1_component_space(fm.V)
+        self.Q, nodes = compat.p1_component_space(fm.V)
         self._chi_index = nodes * self.bs
-        self.fields = {name: _compat.function(self.Q, name) for name in OUTPUT_FIELDS}
+        self.fields = {name: compat.function(self.Q, name) for name in OUTPUT_FIELDS}
         # the local arrays of the fields and of forms.u, forms.u_n (fixed for their lifetime)
-        self._values = {name: _compat.values(f) for name, f in self.fields.items()}
-        self._u_values, self._un_values = _compat.values(fm.u), _compat.values(fm.u_n)
+        self._values = {name: compat.values(f) for name, f in self.fields.items()}
+        self._u_values, self._un_values = compat.values(fm.u), compat.values(fm.u_n)
         self._values["a"][:] = self.P.a0
-        self._n_q = _compat.owned_nodes(self.Q)
-        y_q = _compat.dof_coordinates(self.Q)[:self._n_q, mesh_mod.y_axis(self.mesh)]
+        self._n_q = compat.owned_nodes(self.Q)
+        y_q = compat.dof_coordinates(self.Q)[:self._n_q, mesh_mod.y_axis(self.mesh)]
         y_all = np.hstack(self.comm.allgather(y_q))
         self._y_order = np.argsort(y_all, kind="stable")
         self._y_sorted = y_all[self._y_order]
@@ -104,7 +104,7 @@ class BandProblem:
         self._i_edge = int(np.argmin(np.abs(self._y_sorted - self.L)))
         # vertex-rule weights int v_i dx_v of the owned nodes, in the order of Q
         self._w_q = self.solver.w[self._chi_index[:self._n_q]]
-        self._midline = layer_mod.MidLine(self.mesh) if _compat.gdim(self.mesh) == 2 else None
+        self._midline = layer_mod.MidLine(self.mesh) if compat.gdim(self.mesh) == 2 else None
         # a 2-D layer samples its mid-line from the fields of one state: batches of one step
         self.series_batch = 1 if self._midline is not None else \
             int(np.clip(LOG_ENTRIES // (2 * u.size), 1, SERIES_BATCH))
@@ -122,7 +122,7 @@ class BandProblem:
         return self._pack(self._u_acc, self._s_acc)
 
     def trial_state(self) -> np.ndarray:
-        return self._pack(self._u_values, _compat.constant_value(self.forms.s))
+        return self._pack(self._u_values, compat.constant_value(self.forms.s))
 
     def magnitude(self, u: np.ndarray) -> np.ndarray:
         """Error scale per entry: chi^2 for chi (gdot_pl ~ exp(-1/chi): the error in 1/chi), |a|,
@@ -146,14 +146,14 @@ class BandProblem:
         values = self._u_values if function is self.forms.u else self._un_values
         if vec is None:
             values[:] = self._u_acc
-            _compat.set_constant(constant, self._s_acc)
+            compat.set_constant(constant, self._s_acc)
             return
         values[:self.n_f] = vec[:self.n_f]
         s = vec[self.n_f] if self.owns_s else None
         if self.comm.size > 1:
-            _compat.scatter_forward(function)
+            compat.scatter_forward(function)
             s = self.comm.bcast(s, root=self.solver.owner)
-        _compat.set_constant(constant, s)
+        compat.set_constant(constant, s)
 
     def _restore(self):
         self._load(self.forms.u, self.forms.s, None)
@@ -163,7 +163,7 @@ class BandProblem:
         fm, sol = self.forms, self.solver
         self._restore()
         self._load(fm.u_n, fm.s_n, None)
-        _compat.set_constant(fm.dt, 1.0)
+        compat.set_constant(fm.dt, 1.0)
         sol.pack(out=sol.x.array)
         sol.residual(None, sol.x, sol.r)
         return -sol.r.array_r * sol.x_scale
@@ -175,7 +175,7 @@ class BandProblem:
         self._trial = None
         self._load(self.forms.u_n, self.forms.s_n, base)
         self._load(self.forms.u, self.forms.s, guess)
-        _compat.set_constant(self.forms.dt, h)
+        compat.set_constant(self.forms.dt, h)
         ok, its, reason = self.solver.solve(newton, jacobian)
         if ok:
             reason = self._check_trial()
@@ -197,7 +197,7 @@ class BandProblem:
         """'' if the trial state is admissible, else why not (collective)."""
         fm = self.forms
         u = self._u_values[:self.n_f]
-        s = _compat.constant_value(fm.s)
+        s = compat.constant_value(fm.s)
         flags = [not (np.isfinite(u.sum()) and math.isfinite(s)),
                  not u[0::self.bs].min(initial=np.inf) > 0]
         if fm.evolve_a:
@@ -222,9 +222,9 @@ class BandProblem:
         if self._trial is None:
             raise RuntimeError("accept() without a successful try_step()")
         self._u_acc = self._u_values.copy()
-        self._s_acc = _compat.constant_value(self.forms.s)
+        self._s_acc = compat.constant_value(self.forms.s)
         self._set_a_cap()
-        self._log.append((dt, _compat.constant_value(self.forms.dt), self._s_acc,
+        self._log.append((dt, compat.constant_value(self.forms.dt), self._s_acc,
                           self._u_acc, self._un_values.copy()))
         self.t += dt
         self._trial = None
@@ -241,7 +241,7 @@ class BandProblem:
         from .checkpoint import Distributed
         self._sync()
         bs = self.bs
-        node = _compat.p1_original_node_indices(self.forms.V)
+        node = compat.p1_original_node_indices(self.forms.V)
         u_keys = (node[:, None] * bs + np.arange(bs)).ravel()
         state_keys = np.append(u_keys[:self.n_f], np.full(int(self.owns_s), self.solver.N_f))
         return {"state": Distributed(state_keys, self.state()),
@@ -414,8 +414,8 @@ class BandProblem:
                     linear_solves=self.solver.total_linear,
                     jacobian_evaluations=self.solver.jacobian_evaluations,
                     matrix_updates=self.solver.matrix_updates,
-                    cells=_compat.num_cells_global(self.mesh),
-                    nodes=_compat.global_nodes(self.forms.V),
+                    cells=compat.num_cells_global(self.mesh),
+                    nodes=compat.global_nodes(self.forms.V),
                     dofs=self.solver.N,
                     rejections=dict(self.rejections))
 
@@ -444,7 +444,7 @@ class FieldWriter:
                 k += 1
             self.path = self.main.with_name(f"{self.main.stem}.part{k}.xdmf")
         self.problem.comm.barrier()
-        self._xdmf = _compat.XDMFWriter(self.problem.comm, self.path, self.problem.mesh)
+        self._xdmf = compat.XDMFWriter(self.problem.comm, self.path, self.problem.mesh)
         self._closed = False
 
     def write(self, t: float):

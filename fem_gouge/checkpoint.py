@@ -91,12 +91,12 @@ def mesh_hash(mesh, comm) -> str:
         return _MESH_HASHES[mesh]
     except (KeyError, TypeError):
         pass
-    from . import _compat
-    n_own = _compat.owned_geometry_nodes(mesh)
-    index = _compat.geometry_original_indices(mesh)
-    x = np.ascontiguousarray(_compat.geometry_coordinates(mesh)[:n_own, :_compat.gdim(mesh)],
+    from . import compat
+    n_own = compat.owned_geometry_nodes(mesh)
+    index = compat.geometry_original_indices(mesh)
+    x = np.ascontiguousarray(compat.geometry_coordinates(mesh)[:n_own, :compat.gdim(mesh)],
                              dtype=np.float64)
-    cells = np.sort(index[_compat.cell_geometry_nodes(mesh)[:_compat.num_cells_local(mesh)]],
+    cells = np.sort(index[compat.cell_geometry_nodes(mesh)[:compat.num_cells_local(mesh)]],
                     axis=1)
     parts = [(index[:n_own], x, cells)] if comm is None or comm.size == 1 else \
         comm.gather((index[:n_own], x, cells), root=0)
@@ -107,7 +107,7 @@ def mesh_hash(mesh, comm) -> str:
         cs = np.concatenate([p[2] for p in parts])
         order = np.argsort(idx, kind="stable")
         cs = cs[np.lexsort(cs.T[::-1])] if cs.size else cs
-        h = hashlib.sha256(f"{_compat.cell_name(mesh)}:{xs.shape[1]}:".encode())
+        h = hashlib.sha256(f"{compat.cell_name(mesh)}:{xs.shape[1]}:".encode())
         for a in (idx[order].astype("<i8"), xs[order].astype("<f8"), cs.astype("<i8")):
             h.update(np.ascontiguousarray(a).tobytes())
         digest = h.hexdigest()

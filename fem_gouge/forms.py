@@ -38,7 +38,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from . import _compat, laws
+from . import compat, laws
 from .mesh import y_axis
 from .params import Params, ParameterError
 
@@ -96,7 +96,7 @@ class BandForms:
                  a_given=None, evolve_s: bool = True, chi_extra=None,
                  diffusion_degree: int = DIFFUSION_DEGREE):
         self.P, self.mesh, self.gdot = P, mesh, float(gdot)
-        self.comm = _compat.mesh_comm(mesh)
+        self.comm = compat.mesh_comm(mesh)
         self.evolve_a = (P.kappa0 > 0) if evolve_a is None else bool(evolve_a)
         if self.evolve_a and a_given is not None:
             raise ParameterError("a_given only applies when a is not evolved")
@@ -105,12 +105,12 @@ class BandForms:
         self.evolve_s = bool(evolve_s)
         self.scales = Scales.of(P)
         self.components = ("chi", "a") if self.evolve_a else ("chi",)
-        self.V = _compat.p1_space(mesh, len(self.components))
-        self.u = _compat.function(self.V, "u")
-        self.u_n = _compat.function(self.V, "u_n")
-        self.s = _compat.constant(mesh, 0.0)
-        self.s_n = _compat.constant(mesh, 0.0)
-        self.dt = _compat.constant(mesh, 1.0)
+        self.V = compat.p1_space(mesh, len(self.components))
+        self.u = compat.function(self.V, "u")
+        self.u_n = compat.function(self.V, "u_n")
+        self.s = compat.constant(mesh, 0.0)
+        self.s_n = compat.constant(mesh, 0.0)
+        self.dt = compat.constant(mesh, 1.0)
         self.y = ufl.SpatialCoordinate(mesh)[y_axis(mesh)]
 
         v = ufl.TestFunction(self.V)
@@ -119,10 +119,10 @@ class BandForms:
             v_chi, v_a = v[0], v[1]
         else:
             chi, chi_n, v_chi = self.u, self.u_n, v
-            a = a_n = _compat.constant(mesh, P.a0) if a_given is None else a_given
+            a = a_n = compat.constant(mesh, P.a0) if a_given is None else a_given
         self.chi, self.a, self.chi_n, self.a_n = chi, a, chi_n, a_n
-        self.dx_v = _compat.vertex_measure(mesh)
-        self.dx_d = _compat.gauss_measure(mesh, diffusion_degree)
+        self.dx_v = compat.vertex_measure(mesh)
+        self.dx_d = compat.gauss_measure(mesh, diffusion_degree)
         dt = self.dt
 
         # Residual integrands in terms of S = variable(s), so that d/ds is ufl.diff.
@@ -153,19 +153,19 @@ class BandForms:
             self.G_ds = ufl.diff(g, S) * self.dx_v
 
         # lumped mass int v_i dx_v of each owned field row, and |Omega| from it
-        mass = _compat.form(sum(v[i] for i in range(len(self.components))) * self.dx_v
+        mass = compat.form(sum(v[i] for i in range(len(self.components))) * self.dx_v
                             if self.evolve_a else v * self.dx_v)
-        b = _compat.create_vector(mass)
-        _compat.assemble_vector_into(b, mass)
+        b = compat.create_vector(mass)
+        compat.assemble_vector_into(b, mass)
         bs = len(self.components)
-        self.lumped_mass = b.array_r[:_compat.owned_nodes(self.V) * bs].copy()
+        self.lumped_mass = b.array_r[:compat.owned_nodes(self.V) * bs].copy()
         self.volume = self.comm.allreduce(float(self.lumped_mass[0::bs].sum()), op=MPI.SUM)
 
     # --- the stress equation (a scalar; pieces assembled by the solver) -----------------------
     def s_residual(self, mean_gdot_pl: float, s: float) -> float:
         """R_s = (s - s_n)/dt - s_rate(gdot, <gdot_pl>) (eq:sdot2)."""
-        dt = _compat.constant_value(self.dt)
-        return (s - _compat.constant_value(self.s_n)) / dt - laws.s_rate(self.P, self.gdot,
+        dt = compat.constant_value(self.dt)
+        return (s - compat.constant_value(self.s_n)) / dt - laws.s_rate(self.P, self.gdot,
                                                                            mean_gdot_pl)
 
     def ds_rate_dmean(self, mean_gdot_pl: float) -> float:

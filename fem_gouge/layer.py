@@ -26,7 +26,7 @@ import math
 import numpy as np
 from mpi4py import MPI
 
-from . import _compat
+from . import compat
 from .mesh import y_extent
 from .params import ParameterError
 
@@ -37,7 +37,7 @@ MAX_MODES = 100_000
 def x_extent(mesh) -> tuple[float, float]:
     """(min x, max x) over the whole mesh (collective)."""
     x = mesh.geometry.x[:, 0]
-    comm = _compat.mesh_comm(mesh)
+    comm = compat.mesh_comm(mesh)
     lo = comm.allreduce(float(x.min()) if x.size else np.inf, op=MPI.MIN)
     hi = comm.allreduce(float(x.max()) if x.size else -np.inf, op=MPI.MAX)
     return lo, hi
@@ -78,12 +78,12 @@ def modulation(ini, mesh, x) -> np.ndarray | float:
     if a perturbation is asked for on a 1-D mesh.  Collective on 2-D meshes."""
     if ini.perturbation == "none" or ini.amplitude == 0.0:
         return 1.0
-    if _compat.gdim(mesh) != 2:
+    if compat.gdim(mesh) != 2:
         raise ParameterError(f"perturbation = {ini.perturbation!r} needs a 2-D layer "
                              "(kind = 'layer')")
     x0, x1 = x_extent(mesh)
     m = 1.0 + ini.amplitude * perturbation(ini, np.asarray(x) - x0, x1 - x0)
-    low = _compat.mesh_comm(mesh).allreduce(float(m.min()) if m.size else np.inf, op=MPI.MIN)
+    low = compat.mesh_comm(mesh).allreduce(float(m.min()) if m.size else np.inf, op=MPI.MIN)
     if low < 0.0:
         raise ParameterError(f"amplitude = {ini.amplitude:g}: 1 + amplitude p(x) reaches "
                              f"{low:.3g} < 0; lower it")
@@ -98,7 +98,7 @@ class MidLine:
     gets the same values for any partition."""
 
     def __init__(self, mesh):
-        self.comm = comm = _compat.mesh_comm(mesh)
+        self.comm = comm = compat.mesh_comm(mesh)
         x0, x1 = x_extent(mesh)
         y0, y1 = y_extent(mesh)
         scale = max(abs(x0), abs(x1), abs(y0), abs(y1), 1.0)     # the same on every rank
@@ -108,7 +108,7 @@ class MidLine:
         self.x = 0.5 * (x0 + x1)
         self.y = y
         self.points = np.column_stack([np.full_like(y, self.x), y, np.zeros_like(y)])
-        cells = _compat.first_colliding_cells(mesh, self.points)
+        cells = compat.first_colliding_cells(mesh, self.points)
         holder = np.where(cells >= 0, comm.rank, comm.size).astype(np.int32)
         first = np.empty_like(holder)
         comm.Allreduce(holder, first, op=MPI.MIN)
@@ -122,7 +122,7 @@ class MidLine:
         local = np.zeros((len(functions), len(self.y)))
         for i, u in enumerate(functions.values()):
             if len(self._mine):
-                local[i, self._mine] = _compat.eval_at(u, self.points[self._mine],
+                local[i, self._mine] = compat.eval_at(u, self.points[self._mine],
                                                        self._cells)[:, 0]
         total = np.empty_like(local)
         self.comm.Allreduce(local, total, op=MPI.SUM)

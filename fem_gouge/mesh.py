@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from . import _compat
+from . import compat
 from .params import ParameterError
 
 MESH_DIR = Path(str(resources.files("fem_gouge") / "meshes"))
@@ -31,7 +31,7 @@ LAYER_GEO = MESH_DIR / "layer.geo"
 
 def y_axis(mesh) -> int:
     """Index of the coordinate across the layer: the last geometric one."""
-    return _compat.gdim(mesh) - 1
+    return compat.gdim(mesh) - 1
 
 
 def check_interval_options(L: float, h_min: float, h_max: float, fine_width: float):
@@ -124,12 +124,12 @@ def _mesh_geo(comm, geo: Path, parameters: dict, dim: int):
             ok, err = comm.bcast((ok, err), root=0)
             if not ok:
                 raise ParameterError(err)
-            mesh, _, _ = _compat.model_to_mesh(gmsh.model, comm, 0, gdim=dim)
+            mesh, _, _ = compat.model_to_mesh(gmsh.model, comm, 0, gdim=dim)
     else:
         ok, err = comm.bcast((ok, err), root=0)
         if not ok:
             raise ParameterError(err)
-        mesh, _, _ = _compat.model_to_mesh(None, comm, 0, gdim=dim)
+        mesh, _, _ = compat.model_to_mesh(None, comm, 0, gdim=dim)
     return mesh
 
 
@@ -145,7 +145,7 @@ def read_msh(comm, path, gdim: int | None = None, tdim: int | None = None):
         err, g = comm.bcast(None, root=0)
         if err is not None:
             raise ParameterError(err)
-        mesh, _, _ = _compat.model_to_mesh(None, comm, 0, gdim=g)
+        mesh, _, _ = compat.model_to_mesh(None, comm, 0, gdim=g)
         return mesh
     with _Gmsh() as gmsh:
         try:
@@ -155,7 +155,7 @@ def read_msh(comm, path, gdim: int | None = None, tdim: int | None = None):
         comm.bcast((err, g), root=0)
         if err is not None:
             raise ParameterError(err)
-        mesh, _, _ = _compat.model_to_mesh(gmsh.model, comm, 0, gdim=g)
+        mesh, _, _ = compat.model_to_mesh(gmsh.model, comm, 0, gdim=g)
     return mesh
 
 
@@ -209,7 +209,7 @@ def from_options(comm, opts, layer: bool = False):
 def y_extent(mesh):
     """(min y, max y) over the whole mesh (collective)."""
     y = mesh.geometry.x[:, y_axis(mesh)]
-    comm = _compat.mesh_comm(mesh)
+    comm = compat.mesh_comm(mesh)
     lo = comm.allreduce(float(y.min()) if y.size else np.inf, op=MPI.MIN)
     hi = comm.allreduce(float(y.max()) if y.size else -np.inf, op=MPI.MAX)
     return lo, hi
@@ -217,4 +217,4 @@ def y_extent(mesh):
 
 def cell_sizes(mesh) -> np.ndarray:
     """Local cell diameters (for reports)."""
-    return _compat.cell_diameters(mesh)
+    return compat.cell_diameters(mesh)

@@ -11,19 +11,18 @@ truncation error); three unknowns make keeping a Jacobian pointless.
 from __future__ import annotations
 
 import numpy as np
+from mpi4py import MPI
 
-from . import energy, laws
+from . import energy, laws, problem
+from .numerics import complex_step_jacobian, positive_fraction
 from .scenario import Scenario
 
 
-A_ROUNDOFF = 1e-12   # a may not grow by more than round-off in a step (eq:adot3 has da/dt <= 0)
-S_MAGNITUDE_FLOOR = 1e-3   # times s0: |s| below it is measured against this floor (error norm)
-
-
 class PointProblem:
-    """Implicit steps of the homogeneous equations, in the stepping protocol."""
+    """Implicit steps of the homogeneous equations, in the stepping protocol
+    (fem_gouge.problem.Problem)."""
 
-    comm = None
+    comm = MPI.COMM_SELF
 
     def __init__(self, scn: Scenario):
         self.scn = scn
@@ -52,26 +51,18 @@ class PointProblem:
         return np.array(rates)
 
     def jacobian(self, u):
-        """df/du by complex step: Im f(u + i h e_j) / h."""
-        n = u.size
-        J = np.empty((n, n))
-        for j in range(n):
-            h = 1e-30 * max(abs(u[j]), 1e-300)
-            up = u.astype(complex)
-            up[j] += 1j * h
-            J[:, j] = np.imag(self.rhs(up)) / h
-        return J
+        """df/du by complex step (fem_gouge.numerics)."""
+        return complex_step_jacobian(self.rhs, u)
 
     # --- stepping protocol --------------------------------------------------------------------
     def state(self):
         return self.u.copy()
 
     def magnitude(self, u):
-        """Error scale per entry: |s| (floor 1e-3 s0), chi^2 (error in 1/chi), a."""
-        m = np.abs(u)
-        m[0] = max(m[0], S_MAGNITUDE_FLOOR * self.P.s0)
-        m[1] = m[1] ** 2
-        return m
+        """Error scale per entry (fem_gouge.problem.magnitudes)."""
+        s, chi, a = self.unpack(np.asarray(u))
+        m = problem.magnitudes(self.P, chi, a, s)
+        return np.array([m[2], m[0]] + ([m[1]] if self.breakage else []))
 
     def trial_state(self):
         return self._trial.copy()
@@ -93,17 +84,18 @@ class PointProblem:
             F = u - base - h * self.rhs(u)
             du = np.linalg.solve(eye - h * self.jacobian(u), -F)
             # keep chi and a positive: shorten the Newton step if it would cross zero
-            lam = 1.0
-            while np.any(u[1:] + lam * du[1:] <= 0.0) and lam > 1e-4:
-                lam *= 0.5
+            lam = positive_fraction(u[1:], du[1:])
             u = u + lam * du
             if not np.all(np.isfinite(u)):
                 return False, it, "Newton produced a non-finite state"
             verdict = newton.check(it, lam * du)
         if verdict == newton.DIVERGED:
             return False, it, f"Newton did not converge in {it} iterations"
-        if u[1] <= 0.0 or (self.breakage and (u[2] <= 0.0 or u[2] > u_old[2] * (1 + A_ROUNDOFF))):
-            return False, it, "chi or a left its admissible range (chi > 0, 0 < a <= a_old)"
+        _, chi, a = self.unpack(u)
+        why = problem.reason(problem.violations(
+            chi, a if self.breakage else None, self.unpack(u_old)[2] if self.breakage else None))
+        if why:
+            return False, it, why
         self._trial, self._trial_rate = u, (u - base) / h
         return True, it, ""
 

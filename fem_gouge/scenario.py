@@ -26,6 +26,8 @@ from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
 from .params import (MAX_LIST, Params, ParameterError, _p, check_value, field_kind,
                      validate_fields)
 from .stepping import METHODS
@@ -84,6 +86,11 @@ class InitialChi:
 
     def __post_init__(self):
         validate_fields(self)
+
+    def profile(self, y, L: float, modulation=1.0):
+        """chi(y, 0) = chibar + chip sech(k y / L) (eq:x_init); on a 2-D layer the sech term
+        times modulation = 1 + amplitude p(x) (fem_gouge.layer)."""
+        return self.chibar + self.chip * modulation / np.cosh(self.k * np.asarray(y) / L)
 
 
 @dataclass(frozen=True)

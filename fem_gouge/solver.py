@@ -68,7 +68,7 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import _compat
+from . import compat
 from .params import ParameterError
 
 KRYLOV_RTOL = 1e-9   # relative residual reduction of one Krylov solve
@@ -104,31 +104,31 @@ class BorderedSolver:
         self.rank, self.size = self.comm.rank, self.comm.size
         self.owner = self.size - 1           # rank owning s: the last one, after all fields
         V = fm.V
-        self.bs = _compat.block_size(V)
-        self._u_values = _compat.values(fm.u)    # the local array of forms.u (fixed)
-        self.n_f = _compat.owned_nodes(V) * self.bs
+        self.bs = compat.block_size(V)
+        self._u_values = compat.values(fm.u)    # the local array of forms.u (fixed)
+        self.n_f = compat.owned_nodes(V) * self.bs
         self._u_owned = self._u_values[:self.n_f]
         # the storage of forms.s and forms.dt, read and written in every callback
-        self._s_value, self._dt_value = _compat.constant_array(fm.s), _compat.constant_array(fm.dt)
-        self.N_f = _compat.global_nodes(V) * self.bs
-        self.f0 = _compat.node_range(V)[0] * self.bs
+        self._s_value, self._dt_value = compat.constant_array(fm.s), compat.constant_array(fm.dt)
+        self.N_f = compat.global_nodes(V) * self.bs
+        self.f0 = compat.node_range(V)[0] * self.bs
         self.has_s = fm.evolve_s
         self.n_s = 1 if (self.has_s and self.rank == self.owner) else 0
         self.n_loc = self.n_f + self.n_s
         self.N = self.N_f + (1 if self.has_s else 0)
 
         # compiled forms
-        self.F_c = _compat.form(fm.F)
-        self.J_c = _compat.form(fm.J)
-        self.b_F = _compat.create_vector(self.F_c)
-        self.A_ff = _compat.create_matrix(self.J_c)
+        self.F_c = compat.form(fm.F)
+        self.J_c = compat.form(fm.J)
+        self.b_F = compat.create_vector(self.F_c)
+        self.A_ff = compat.create_matrix(self.J_c)
         if self.has_s:
-            self.F_ds_c = _compat.form(fm.F_ds)
-            self.G_c = _compat.form(fm.G)
-            self.G_du_c = _compat.form(fm.G_du)
-            self.G_ds_c = _compat.form(fm.G_ds)
-            self.b_F_ds = _compat.create_vector(self.F_ds_c)
-            self.b_G_du = _compat.create_vector(self.G_du_c)
+            self.F_ds_c = compat.form(fm.F_ds)
+            self.G_c = compat.form(fm.G)
+            self.G_du_c = compat.form(fm.G_du)
+            self.G_ds_c = compat.form(fm.G_ds)
+            self.b_F_ds = compat.create_vector(self.F_ds_c)
+            self.b_G_du = compat.create_vector(self.G_du_c)
         self.w = fm.lumped_mass                          # lumped mass per owned field row
 
         # dimensionless scaling
@@ -165,7 +165,7 @@ class BorderedSolver:
 
     # --- the bordered matrix ------------------------------------------------------------------
     def _build_matrix(self):
-        _compat.assemble_matrix_into(self.A_ff, self.J_c)
+        compat.assemble_matrix_into(self.A_ff, self.J_c)
         ai, aj, _ = self.A_ff.getValuesCSR()
         ai = np.asarray(ai, dtype=np.int64)
         aj = np.asarray(aj, dtype=np.int64)
@@ -215,7 +215,7 @@ class BorderedSolver:
         fields = np.multiply(xa[:self.n_f], self._x_scale_f, out=self._u_owned)
         bad = not fields.min(initial=np.inf) > 0.0
         if self.size > 1:
-            _compat.scatter_forward(self.forms.u)
+            compat.scatter_forward(self.forms.u)
             s = xa[self.n_f] * self.x_scale[self.n_f] if self.n_s else None
             if self.has_s:
                 self._s_value[()] = self.comm.bcast(s, root=self.owner)
@@ -228,7 +228,7 @@ class BorderedSolver:
         return local if self.size == 1 else self.comm.allreduce(local, op=MPI.SUM)
 
     def _mean(self) -> float:
-        return self._sum(_compat.assemble_scalar_local(self.G_c)) / self.forms.volume
+        return self._sum(compat.assemble_scalar_local(self.G_c)) / self.forms.volume
 
     # --- SNES callbacks ------------------------------------------------------------------------
     def residual(self, snes, x, r):
@@ -240,7 +240,7 @@ class BorderedSolver:
             # the update just applied passed the NewtonTest:
             r.set(0.0)       # SNES stops now and never reads this residual
             return
-        _compat.assemble_vector_into(self.b_F, self.F_c)
+        compat.assemble_vector_into(self.b_F, self.F_c)
         row_scale = self._row_scale_for(float(self._dt_value))
         ra = r.array
         np.multiply(self._row_scale_f, self.b_F.array_r[:self.n_f], out=ra[:self.n_f])
@@ -262,7 +262,7 @@ class BorderedSolver:
             return                           # M is I - h K for this h already (see solve)
         self.unpack(x)
         dt = float(self._dt_value)
-        _compat.assemble_matrix_into(self.A_ff, self.J_c)
+        compat.assemble_matrix_into(self.A_ff, self.J_c)
         _, _, av = self.A_ff.getValuesCSR()
         self._row_scale_for(dt)
         row_scale = self._row_scale_f
@@ -270,15 +270,15 @@ class BorderedSolver:
         vals[self._pos_ff] = row_scale[self._rows_of_entry] * av * self._ff_col_scale
         if self.has_s:
             sc = self.forms.scales.s
-            _compat.assemble_vector_into(self.b_F_ds, self.F_ds_c)
+            compat.assemble_vector_into(self.b_F_ds, self.F_ds_c)
             vals[self._pos_fs] = row_scale * self.b_F_ds.array_r[:self.n_f] * sc
-            _compat.assemble_vector_into(self.b_G_du, self.G_du_c)
+            compat.assemble_vector_into(self.b_G_du, self.G_du_c)
             mean = self._mean()
             k = self.forms.ds_rate_dmean(mean) / self.forms.volume
             row_local = -k * self.b_G_du.array_r[:self.n_f]
             gathered = [row_local] if self.size == 1 else self.comm.gather(row_local,
                                                                             root=self.owner)
-            G_ds = self._sum(_compat.assemble_scalar_local(self.G_ds_c))
+            G_ds = self._sum(compat.assemble_scalar_local(self.G_ds_c))
             if self.n_s:
                 row = np.concatenate(gathered)
                 col_scale = self._global_col_scale
@@ -309,7 +309,7 @@ class BorderedSolver:
         K's CSR values keyed by (row, column) in the mesh's input numbering (node * bs +
         component, s = N_f), key = row * (N_f + 1) + column, so that another partition can
         find its entries (fem_gouge.checkpoint.Distributed; collective).  input_nodes: the
-        input index of each local node of forms.V (_compat.p1_original_node_indices)."""
+        input index of each local node of forms.V (compat.p1_original_node_indices)."""
         from .checkpoint import Distributed
         bs, N_f = self.bs, self.N_f
         owned = input_nodes[:self.n_f // bs]

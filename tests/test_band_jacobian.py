@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fem_gouge import _compat
+from fem_gouge import compat
 from fem_gouge.forms import BandForms
 from fem_gouge.mesh import interval_mesh
 from fem_gouge.params import Params
@@ -13,20 +13,20 @@ from fem_gouge.solver import BorderedSolver
 
 def _state(fm, P):
     """A non-trivial state: s = 20 MPa > s0, chi and a varying in y, base slightly different."""
-    y = _compat.dof_coordinates(fm.V)[:, 0]
-    bs = _compat.block_size(fm.V)
-    u = _compat.values(fm.u)
+    y = compat.dof_coordinates(fm.V)[:, 0]
+    bs = compat.block_size(fm.V)
+    u = compat.values(fm.u)
     u[0::bs] = 0.07 + 0.03 / np.cosh(6 * y) + 0.005 * y
     if bs == 2:
         u[1::bs] = P.a0 * (1 - 0.6 / np.cosh(4 * y))
-    un = _compat.values(fm.u_n)
+    un = compat.values(fm.u_n)
     un[:] = u
     un[0::bs] -= 2e-3
     if bs == 2:
         un[1::bs] *= 1.05
-    _compat.set_constant(fm.s, 20e6)
-    _compat.set_constant(fm.s_n, 19.9e6)
-    _compat.set_constant(fm.dt, 2e-3)
+    compat.set_constant(fm.s, 20e6)
+    compat.set_constant(fm.s_n, 19.9e6)
+    compat.set_constant(fm.dt, 2e-3)
 
 
 @pytest.mark.parametrize("case", ["breakage", "no-breakage", "no-diffusion"])

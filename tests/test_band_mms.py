@@ -6,7 +6,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from fem_gouge import _compat, laws
+from fem_gouge import compat, laws
 from fem_gouge.forms import BandForms, chi_rate_strong
 from fem_gouge.mesh import interval_mesh
 from fem_gouge.params import Params
@@ -29,29 +29,29 @@ def solve(h):
     mesh = interval_mesh(MPI.COMM_WORLD, L=L, h_min=h, h_max=4 * h, fine_width=0.3)
     y = ufl.SpatialCoordinate(mesh)[0]
     chi_ex, a_ex = exact(y)
-    s = _compat.constant(mesh, S)
+    s = compat.constant(mesh, S)
     source = -chi_rate_strong(P, s, chi_ex, a_ex)     # makes chi_ex the exact stationary solution
     fm = BandForms(P, mesh, gdot=0.1, evolve_a=False, a_given=a_ex, evolve_s=False,
                    chi_extra=source)
-    _compat.set_constant(fm.s, S)
-    _compat.set_constant(fm.dt, 1e3)                   # one long, practically stationary step
-    chi0 = _compat.expression(chi_ex, fm.V)
-    _compat.interpolate(fm.u_n, chi0)
-    _compat.values(fm.u)[:] = _compat.values(fm.u_n) * 0.98   # start Newton off the answer
+    compat.set_constant(fm.s, S)
+    compat.set_constant(fm.dt, 1e3)                   # one long, practically stationary step
+    chi0 = compat.expression(chi_ex, fm.V)
+    compat.interpolate(fm.u_n, chi0)
+    compat.values(fm.u)[:] = compat.values(fm.u_n) * 0.98   # start Newton off the answer
     solver = BorderedSolver(fm, NewtonOptions(rtol=1e-11, atol=1e-12, max_it=50))
     ok, its, reason = solver.solve()
     assert ok, reason
-    e2 = _compat.form((fm.u - chi_ex) ** 2 * _compat.gauss_measure(mesh, 8))
-    n2 = _compat.form(chi_ex ** 2 * _compat.gauss_measure(mesh, 8))
-    err = np.sqrt(mesh.comm.allreduce(_compat.assemble_scalar_local(e2), op=MPI.SUM)
-                  / mesh.comm.allreduce(_compat.assemble_scalar_local(n2), op=MPI.SUM))
+    e2 = compat.form((fm.u - chi_ex) ** 2 * compat.gauss_measure(mesh, 8))
+    n2 = compat.form(chi_ex ** 2 * compat.gauss_measure(mesh, 8))
+    err = np.sqrt(mesh.comm.allreduce(compat.assemble_scalar_local(e2), op=MPI.SUM)
+                  / mesh.comm.allreduce(compat.assemble_scalar_local(n2), op=MPI.SUM))
     # the operator really acts: diffusion and source are both O(1) against each other
     g = laws.gdot_pl(P, s, chi_ex, a_ex)
     diff = g / a_ex**3 * ufl.div(laws.diffusivity_chi(P, a_ex) * ufl.grad(a_ex**3 * chi_ex))
-    dn = _compat.form(abs(diff) * _compat.gauss_measure(mesh, 6))
-    sn = _compat.form(abs(laws.chi_source(P, s, chi_ex, a_ex)) * _compat.gauss_measure(mesh, 6))
-    ratio = _compat.assemble_scalar_local(dn) / _compat.assemble_scalar_local(sn)
-    return err, _compat.num_cells_global(mesh), ratio
+    dn = compat.form(abs(diff) * compat.gauss_measure(mesh, 6))
+    sn = compat.form(abs(laws.chi_source(P, s, chi_ex, a_ex)) * compat.gauss_measure(mesh, 6))
+    ratio = compat.assemble_scalar_local(dn) / compat.assemble_scalar_local(sn)
+    return err, compat.num_cells_global(mesh), ratio
 
 
 def test_manufactured_chi_operator_converges_at_second_order():

@@ -99,16 +99,16 @@ def test_xdmf_reads_back_with_meshio(tmp_path):
 def test_same_forms_and_solver_run_on_a_2d_layer():
     """The forms and the solver are dimension independent: on a 2-D layer (y = x[1]) the band
     forms through the peak and the solution does not depend on x."""
-    from fem_gouge import _compat
-    mesh = _compat.rectangle_mesh(MPI.COMM_WORLD, 0.0, -1.0, 0.1, 1.0, 2, 40)
+    from fem_gouge import compat
+    mesh = compat.rectangle_mesh(MPI.COMM_WORLD, 0.0, -1.0, 0.1, 1.0, 2, 40)
     scn = coarse(end_strain=0.165)
     prob = BandProblem(scn, mesh=mesh)
     AdaptiveStepper(prob, stepper_options(scn)).run(scn.loading.end_strain / scn.loading.gdot)
     row = prob.series_row()
     assert row["stress"] > scn.params.s0 and row["a_center"] < 0.5 * scn.params.a0
     # x-invariance on the nodes themselves (profile() samples only the mid-line x = W/2)
-    ys = np.round(_compat.dof_coordinates(prob.Q)[:, 1], 12)
-    chi_nodes = _compat.values(prob.fields["chi"])
+    ys = np.round(compat.dof_coordinates(prob.Q)[:, 1], 12)
+    chi_nodes = compat.values(prob.fields["chi"])
     for yv in np.unique(ys):
         chi = chi_nodes[ys == yv]
         assert chi.size >= 2

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from fem_gouge import laws, load, simulate
-from fem_gouge.point import A_ROUNDOFF
+from fem_gouge.problem import A_ROUNDOFF
 
 
 def test_elastic_loading_is_exact_below_yield():

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fem_gouge import _compat
+from fem_gouge import compat
 from fem_gouge import mesh as M
 from fem_gouge import scenario
 from fem_gouge.params import ParameterError
@@ -24,7 +24,7 @@ def test_structured_layer_extrudes_the_interval_mesh(cell_type):
     y1 = np.sort(np.concatenate(COMM.allgather(M.interval_mesh(COMM, **OPTS).geometry.x[:, 0])))
     xy = all_coordinates(layer)
     cells_y = len(y1) - 1
-    assert _compat.num_cells_global(layer) == 4 * cells_y * (2 if cell_type == "triangle" else 1)
+    assert compat.num_cells_global(layer) == 4 * cells_y * (2 if cell_type == "triangle" else 1)
     assert layer.ufl_cell().cellname() == cell_type
     for x in np.linspace(0.0, 0.4, 5):
         column = np.unique(np.round(xy[np.abs(xy[:, 0] - x) < 1e-12, 1], 14))
@@ -37,7 +37,7 @@ def test_unstructured_layer_is_graded_toward_the_mid_plane(cell_type):
     layer = M.layer_mesh(COMM, W=0.5, nx=0, cell_type=cell_type, **OPTS)
     assert layer.ufl_cell().cellname() == cell_type
     h = M.cell_sizes(layer)
-    mid = _compat.cell_midpoints(layer)[:, 1]
+    mid = compat.cell_midpoints(layer)[:, 1]
     fine = COMM.allreduce(float(h[np.abs(mid) < 0.25].max(initial=0.0)), op=MPI.MAX)
     coarse = COMM.allreduce(float(h[np.abs(mid) > 0.8].min(initial=np.inf)), op=MPI.MIN)
     assert fine <= 2.0 * OPTS["h_min"] * (1.5 if cell_type == "quadrilateral" else 1.0)
@@ -74,5 +74,5 @@ def test_layer_msh_file_is_accepted(tmp_path):
     scn = scenario.load("layer-2d").with_options(msh_file=str(path))
     mesh = M.from_options(COMM, scn.mesh, layer=True)
     assert mesh.geometry.dim == 2 and M.y_extent(mesh) == (-1.0, 1.0)
-    assert _compat.num_cells_global(mesh) == _compat.num_cells_global(
+    assert compat.num_cells_global(mesh) == compat.num_cells_global(
         M.layer_mesh(COMM, W=0.3, nx=3, **OPTS))

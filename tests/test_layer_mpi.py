@@ -15,7 +15,7 @@ SCRIPT = textwrap.dedent('''
     import sys
     import numpy as np
     from mpi4py import MPI
-    from fem_gouge import _compat, scenario
+    from fem_gouge import compat, scenario
     from fem_gouge.band import BandProblem
     from fem_gouge.runner import simulate
 
@@ -25,9 +25,9 @@ SCRIPT = textwrap.dedent('''
         fixed_dt=True, integrator="bdf2", dt_initial_strain=2.5e-4,
         perturbation="random", amplitude=0.3, correlation_length=0.1, seed=3)
     prob = BandProblem(scn, comm=MPI.COMM_WORLD)
-    n = _compat.owned_nodes(prob.forms.V)
-    xy = _compat.dof_coordinates(prob.forms.V)[:n, :2]
-    chi0 = _compat.values(prob.forms.u)[0:n * prob.bs:prob.bs]
+    n = compat.owned_nodes(prob.forms.V)
+    xy = compat.dof_coordinates(prob.forms.V)[:n, :2]
+    chi0 = compat.values(prob.forms.u)[0:n * prob.bs:prob.bs]
     init = np.vstack(MPI.COMM_WORLD.allgather(np.column_stack([xy, chi0])))
     series, _ = simulate(scn, prob)
     prof = prob.profile()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fem_gouge import _compat, layer, scenario
+from fem_gouge import compat, layer, scenario
 from fem_gouge.band import BandProblem
 from fem_gouge.mesh import layer_mesh
 from fem_gouge.params import ParameterError
@@ -30,9 +30,9 @@ def test_cosine_modulates_the_sech_term():
     scn = scenario.load("layer-2d").with_options(nx=8, h_min=0.05, h_max=0.1, amplitude=0.3,
                                                  wavenumber=5.0)
     prob = BandProblem(scn, comm=MPI.COMM_WORLD)
-    xy = _compat.dof_coordinates(prob.forms.V)
+    xy = compat.dof_coordinates(prob.forms.V)
     ini = scn.initial
-    chi = _compat.values(prob.forms.u)[0::prob.bs]
+    chi = compat.values(prob.forms.u)[0::prob.bs]
     expect = ini.chibar + ini.chip * (1 + 0.3 * np.cos(5.0 * (xy[:, 0] - 0.25))) / np.cosh(
         ini.k * xy[:, 1] / scn.mesh.L)
     np.testing.assert_allclose(chi, expect, rtol=1e-14)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fem_gouge import _compat, scenario
+from fem_gouge import compat, scenario
 from fem_gouge.band import SERIES_COLUMNS, BandProblem
 from fem_gouge.runner import simulate
 
@@ -61,8 +61,8 @@ def test_x_independent_layer_reproduces_the_band(band, cell_type, rtol):
     assert_series_close(s1, s2, rtol)
     assert_profiles_close(p1, p2, rtol)
     # and the 2-D nodal state itself is x-independent
-    xy = _compat.dof_coordinates(prob.forms.V)
-    chi = _compat.values(prob.forms.u)[0::prob.bs]
+    xy = compat.dof_coordinates(prob.forms.V)
+    chi = compat.values(prob.forms.u)[0::prob.bs]
     y = np.round(xy[:, 1], 12)
     spread = max(np.ptp(chi[y == v]) for v in np.unique(y))
     assert spread <= rtol * chi.max()
@@ -86,8 +86,8 @@ def test_krylov_reproduces_lu_on_a_perturbed_layer():
 def test_perturbation_makes_the_layer_x_dependent():
     s, p, prob = run(coarse("layer", W=0.2, nx=6, perturbation="cosine", amplitude=0.5,
                             wavenumber=2 * np.pi / 0.2))
-    xy = _compat.dof_coordinates(prob.forms.V)
-    chi = _compat.values(prob.forms.u)[0::prob.bs]
+    xy = compat.dof_coordinates(prob.forms.V)
+    chi = compat.values(prob.forms.u)[0::prob.bs]
     centre = np.abs(xy[:, 1]) < 1e-12
     lo = MPI.COMM_WORLD.allreduce(float(chi[centre].min(initial=np.inf)), op=MPI.MIN)
     hi = MPI.COMM_WORLD.allreduce(float(chi[centre].max(initial=0.0)), op=MPI.MAX)

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Installs everything fem_gouge needs on Debian 12 (bookworm); safe to run again.
-#  1. Debian packages: FEniCSx (dolfinx 0.5.2) for /usr/bin/python3, gmsh, meshio, SciPy, matplotlib.
+# Installs everything fem_gouge needs on Debian 12 (bookworm) or 13 (trixie); safe to run again.
+#  1. Debian packages: FEniCSx (dolfinx 0.5.2 on 12, 0.9 on 13) for /usr/bin/python3, gmsh, meshio,
+#     SciPy, matplotlib.  `bootstrap.sh --debs-only` stops after this step (tools/debian13.sh).
 #  2. A virtual environment .venv that sees those system packages.
 #  3. pip packages (pytest, tqdm, pyvista) with numpy pinned to Debian's version, because a
 #     numpy 2.x wheel breaks petsc4py ("numpy.dtype size changed").
@@ -21,6 +22,7 @@ if [ -n "$missing" ]; then
     $SUDO apt-get update -q
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends $missing
 fi
+[ "${1:-}" = "--debs-only" ] && exit 0
 
 if [ ! -x .venv/bin/python ]; then
     echo "bootstrap: creating .venv (with system site packages)"
