@@ -21,15 +21,8 @@ EXIT_SOLVER = 3
 
 
 def _parse_sets(items) -> dict:
-    from . import scenario as scenario_mod
-    from .params import ParameterError
-    overrides = {}
-    for item in items or ():
-        name, sep, value = item.partition("=")
-        if not sep or not name:
-            raise ParameterError(f"--set {item!r}: expected name=value")
-        overrides[name.strip()] = scenario_mod.parse_value(name.strip(), value.strip())
-    return overrides
+    from .scenario import parse_overrides
+    return parse_overrides(items)
 
 
 def cmd_list(args):

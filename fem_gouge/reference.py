@@ -535,10 +535,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         scn = scenario_mod.load(args.scenario)
-        changes = {}
-        for item in args.set:
-            name, _, text = item.partition("=")
-            changes[name.strip()] = scenario_mod.parse_value(name.strip(), text.strip())
+        changes = scenario_mod.parse_overrides(args.set)
         if changes:
             scn = scn.with_options(**changes)
         end = args.end_strain if args.end_strain is not None else scn.loading.end_strain

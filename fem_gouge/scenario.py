@@ -307,6 +307,18 @@ def _build(cls, base, changes: dict):
 _TRUE, _FALSE = ("true", "1", "yes", "on"), ("false", "0", "no", "off")
 
 
+def parse_overrides(items) -> dict:
+    """{name: value} from command-line items 'name=value' (--set), each value parsed by
+    parse_value."""
+    overrides = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ParameterError(f"--set {item!r}: expected name=value")
+        overrides[name.strip()] = parse_value(name.strip(), value.strip())
+    return overrides
+
+
 def parse_value(name: str, text: str):
     """Parse a --set value by the type of option `name` (the value is validated when it is set).
 
