@@ -210,6 +210,11 @@ def assemble_matrix_into(A: PETSc.Mat, a):
 
 
 # --- output -----------------------------------------------------------------------------------
+# topology names dolfinx writes into XDMF that the XDMF standard (and ParaView's reader of it)
+# spell otherwise
+XDMF_TOPOLOGY_NAMES = {"PolyLine": "Polyline"}
+
+
 class XDMFWriter:
     """An XDMF time series of P1 functions on one mesh (0.7+: same API)."""
 

@@ -75,7 +75,7 @@ class Scales:
 
 
 class BandForms:
-    """The fields, constants and UFL forms of one backward Euler step on `mesh`.
+    """The fields, constants and UFL forms of one implicit step (u - base)/h = f(u) on `mesh`.
 
     P             Params
     gdot          imposed strain rate (1/s)

@@ -1,7 +1,7 @@
-"""The 2-D gouge layer [0, W] x [-L, L] (issue 5): its initial perturbation along x and the
-sampling of fields along the mid-line x = W/2.  The equations are the 1-D ones of
-fem_gouge.forms, unchanged: grad/dot make them dimension independent, the chi and a laws are
-pointwise, and the stress stays one uniform unknown driven by the domain mean of gdot_pl
+"""The 2-D gouge layer [0, W] x [-L, L] (issue 5): its initial perturbation along x (the series
+and profiles along the mid-line x = W/2 are fem_gouge.band_outputs.MidLine's).  The equations
+are the 1-D ones of fem_gouge.forms, unchanged: grad/dot make them dimension independent, the
+chi and a laws are pointwise, and the stress stays one uniform unknown driven by the domain mean of gdot_pl
 (eq:sdot2) -- the thin-layer assumption: the layer is thin against the elastic surroundings,
 whose loading is uniform along x.
 
@@ -27,7 +27,6 @@ import numpy as np
 from mpi4py import MPI
 
 from . import compat
-from .mesh import y_extent
 from .params import ParameterError
 
 SPECTRUM_CUTOFF = 1e-16     # modes with S_m below this times S_0 are dropped
@@ -88,44 +87,3 @@ def modulation(ini, mesh, x) -> np.ndarray | float:
         raise ParameterError(f"amplitude = {ini.amplitude:g}: 1 + amplitude p(x) reaches "
                              f"{low:.3g} < 0; lower it")
     return m
-
-
-class MidLine:
-    """Point values of P1 fields along the mid-line x = (x_min + x_max)/2 of a 2-D layer, at the
-    y of the nodes on the left edge x = x_min (the graded 1-D node set; on a structured mesh with
-    an even nx the mid-line nodes themselves).  Each point is evaluated by the lowest rank that
-    holds a cell containing it and summed over ranks (exact: the others add zeros), so every rank
-    gets the same values for any partition."""
-
-    def __init__(self, mesh):
-        self.comm = comm = compat.mesh_comm(mesh)
-        x0, x1 = x_extent(mesh)
-        y0, y1 = y_extent(mesh)
-        scale = max(abs(x0), abs(x1), abs(y0), abs(y1), 1.0)     # the same on every rank
-        xy = mesh.geometry.x
-        edge = xy[np.abs(xy[:, 0] - x0) <= 1e-12 * scale, 1]
-        y = np.unique(np.round(np.concatenate(comm.allgather(edge)) / scale, 12)) * scale
-        self.x = 0.5 * (x0 + x1)
-        self.y = y
-        self.points = np.column_stack([np.full_like(y, self.x), y, np.zeros_like(y)])
-        cells = compat.first_colliding_cells(mesh, self.points)
-        holder = np.where(cells >= 0, comm.rank, comm.size).astype(np.int32)
-        first = np.empty_like(holder)
-        comm.Allreduce(holder, first, op=MPI.MIN)
-        if np.any(first == comm.size):
-            raise ParameterError("the mid-line x = W/2 leaves the mesh")
-        self._mine = np.flatnonzero(first == comm.rank)
-        self._cells = cells[self._mine]
-
-    def sample(self, functions: dict) -> dict:
-        """{"y": y, name: values along the line} for scalar Functions {name: u} (collective)."""
-        local = np.zeros((len(functions), len(self.y)))
-        for i, u in enumerate(functions.values()):
-            if len(self._mine):
-                local[i, self._mine] = compat.eval_at(u, self.points[self._mine],
-                                                       self._cells)[:, 0]
-        total = np.empty_like(local)
-        self.comm.Allreduce(local, total, op=MPI.SUM)
-        out = {"y": self.y.copy()}
-        out.update({name: total[i] for i, name in enumerate(functions)})
-        return out

@@ -1,4 +1,4 @@
-"""Run outputs: the output directory, series.csv, profiles, summary.json.
+"""Run outputs: the output directory, series.csv, profiles, summary.json, fields.xdmf.
 
 Ownership.  A run claims its output directory DIR (`claim_new`, `claim_resume`): it takes an OS
 lock `.<name>.lock` beside DIR for the whole run (a second run on DIR is refused, naming the
@@ -6,7 +6,8 @@ first), writes into a staging directory `.<name>.partial` beside DIR that carrie
 file MARKER, and renames it to DIR when it ends (`Claim.publish`), so DIR never holds
 half-written results.  fem_gouge deletes or replaces only directories holding its marker, never
 a symlink, the working directory or one of its ancestors, and never a staging directory that
-holds a checkpoint unless forced.  Only rank 0 touches these files.
+holds a checkpoint unless forced.  Only rank 0 touches these files (the fields' HDF5 data is
+written by every rank, through dolfinx).
 """
 from __future__ import annotations
 
@@ -367,3 +368,152 @@ def write_json(path: Path, data: dict):
     with open(path, "w") as f:
         json.dump(data, f, indent=2, default=default)
         f.write("\n")
+
+
+# --- fields.xdmf ------------------------------------------------------------------------------
+class FieldWriter:
+    """XDMF time series of P1 fields on a mesh (a band's: fem_gouge.band_outputs.OUTPUT_FIELDS).
+
+    dolfinx's XDMFFile (fem_gouge.compat.XDMFWriter) writes the heavy data (HDF5) and one
+    temporal collection per function; close() then rewrites the small XML index on rank 0 into
+    one temporal collection whose grids carry all fields of a time (and spells the topology
+    names as the XDMF standard does: compat.XDMF_TOPOLOGY_NAMES), the layout meshio's
+    TimeSeriesReader and ParaView both read."""
+
+    def __init__(self, comm, mesh, fields, path):
+        """fields() -> {name: Function} of the state to write, brought up to date.  Write to
+        path; if path exists (a resumed run), write a segment file beside it and append the
+        segment's times to path on close()."""
+        self.comm, self.mesh, self.fields = comm, mesh, fields
+        self.main = Path(path)
+        self._xdmf = None
+        self._closed = True
+
+    def _open(self):
+        self.path = self.main
+        if self.main.exists():
+            k = 1
+            while self.main.with_name(f"{self.main.stem}.part{k}.xdmf").exists():
+                k += 1
+            self.path = self.main.with_name(f"{self.main.stem}.part{k}.xdmf")
+        self.comm.barrier()
+        from . import compat
+        self._xdmf = compat.XDMFWriter(self.comm, self.path, self.mesh)
+        self._closed = False
+
+    def write(self, t: float):
+        if self._closed:
+            self._open()
+        for function in self.fields().values():
+            self._xdmf.write_function(function, t)
+
+    def sync(self):
+        """Close the current file so that everything written so far survives a hard kill; the
+        next write() starts a new segment (called at every checkpoint)."""
+        self.close()
+
+    def close(self):
+        if self._closed:
+            return
+        self._closed = True
+        self._xdmf.close()
+        self.comm.barrier()
+        if self.comm.rank == 0:
+            merge_xdmf_collections(self.path)
+            if self.path != self.main:
+                append_xdmf(self.main, self.path)
+        self.comm.barrier()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+XINCLUDE = "http://www.w3.org/2001/XInclude"
+
+
+def merge_xdmf_collections(path):
+    """Rewrite an XDMF file with one temporal collection per function into one collection of
+    grids, one per time, each holding every function's attribute at that time; topology names
+    as the standard spells them (compat.XDMF_TOPOLOGY_NAMES)."""
+    import xml.etree.ElementTree as ET
+    from .compat import XDMF_TOPOLOGY_NAMES
+    ET.register_namespace("xi", XINCLUDE)
+    tree = ET.parse(str(path))
+    domain = tree.getroot().find("Domain")
+    grids = list(domain)
+    collections = [g for g in grids if g.get("GridType") == "Collection"]
+    for g in grids:
+        topo = g.find("Topology")
+        if topo is not None and topo.get("TopologyType") in XDMF_TOPOLOGY_NAMES:
+            topo.set("TopologyType", XDMF_TOPOLOGY_NAMES[topo.get("TopologyType")])
+    if not collections:
+        tree.write(str(path), xml_declaration=True, encoding="utf-8")
+        return
+    times = {}
+    for coll in collections:
+        for step in coll.findall("Grid"):
+            t = step.find("Time").get("Value")
+            entry = times.setdefault(t, {"include": step.find(f"{{{XINCLUDE}}}include"),
+                                         "attributes": []})
+            entry["attributes"] += step.findall("Attribute")
+        domain.remove(coll)
+    merged = ET.SubElement(domain, "Grid", Name="fields", GridType="Collection",
+                           CollectionType="Temporal")
+    for t in sorted(times, key=float):
+        step = ET.SubElement(merged, "Grid", Name="fields", GridType="Uniform")
+        if times[t]["include"] is not None:
+            step.append(times[t]["include"])
+        ET.SubElement(step, "Time", Value=t)
+        for att in times[t]["attributes"]:
+            step.append(att)
+    ET.indent(tree)
+    tree.write(str(path), xml_declaration=True, encoding="utf-8")
+
+
+def _temporal_collection(domain):
+    return next(g for g in domain if g.get("GridType") == "Collection")
+
+
+def append_xdmf(main, segment):
+    """Append the time steps of the XDMF file `segment` (same fields, its own mesh copy) to the
+    temporal collection of `main`; the segment's steps carry their mesh explicitly, so that
+    main's index stays valid whatever order the meshes were written in."""
+    import copy
+    import xml.etree.ElementTree as ET
+    ET.register_namespace("xi", XINCLUDE)
+    main_tree, seg_tree = ET.parse(str(main)), ET.parse(str(segment))
+    seg_domain = seg_tree.getroot().find("Domain")
+    mesh_grid = next(g for g in seg_domain if g.get("GridType") == "Uniform")
+    topology, geometry = mesh_grid.find("Topology"), mesh_grid.find("Geometry")
+    collection = _temporal_collection(main_tree.getroot().find("Domain"))
+    for step in _temporal_collection(seg_domain).findall("Grid"):
+        include = step.find(f"{{{XINCLUDE}}}include")
+        if include is not None:
+            step.remove(include)
+        step.insert(0, copy.deepcopy(geometry))
+        step.insert(0, copy.deepcopy(topology))
+        collection.append(step)
+    ET.indent(main_tree)
+    main_tree.write(str(main), xml_declaration=True, encoding="utf-8")
+
+
+def truncate_xdmf(path, t_max: float):
+    """Drop the time steps after t_max from an XDMF time series (restart from a checkpoint), and
+    the segment files of a killed run that its index does not list."""
+    import xml.etree.ElementTree as ET
+    ET.register_namespace("xi", XINCLUDE)
+    path = Path(path)
+    listed = path.read_text()
+    for segment in path.parent.glob(f"{path.stem}.part*.xdmf"):
+        if f"{segment.stem}.h5" not in listed:
+            segment.unlink()
+            segment.with_suffix(".h5").unlink(missing_ok=True)
+    tree = ET.parse(str(path))
+    collection = _temporal_collection(tree.getroot().find("Domain"))
+    for step in collection.findall("Grid"):
+        if float(step.find("Time").get("Value")) > t_max * (1 + 1e-12):
+            collection.remove(step)
+    tree.write(str(path), xml_declaration=True, encoding="utf-8")

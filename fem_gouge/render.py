@@ -1,5 +1,5 @@
 """Off-screen pyvista renders of a 2-D layer run: the fields of its fields.xdmf (written by
-band.FieldWriter, read back with meshio, so rendering is serial and needs no dolfinx) at chosen
+output.FieldWriter, read back with meshio, so rendering is serial and needs no dolfinx) at chosen
 strains, one PNG per strain with a panel per field.
 
     paths = render_strains("out/layer-2d/fields.xdmf", strains=(0.16, 0.3), gdot=0.1,

@@ -255,8 +255,7 @@ def _rewind_outputs(stage: Path, meta: dict):
                              "damaged; the run cannot be continued without a gap")
     output.truncate_series(stage / "series.csv", meta["series_rows"])
     if (stage / "fields.xdmf").exists():
-        from .band import truncate_xdmf
-        truncate_xdmf(stage / "fields.xdmf", meta["t"])
+        output.truncate_xdmf(stage / "fields.xdmf", meta["t"])
 
 
 def _execute(scn, problem, stepper, claim, comm, quiet, prior) -> RunResult:

@@ -90,7 +90,9 @@ class NewtonOptions:
 
 
 class BorderedSolver:
-    """Newton (PETSc SNES) for one backward Euler step of a BandForms system."""
+    """Newton (PETSc SNES) for one implicit step (u - base)/h = f(u) of a BandForms system.
+    It alone maps the problem's state (set_iterate, set_base, iterate, rate) to the forms and
+    to the dimensionless Newton vector (pack, unpack)."""
 
     def __init__(self, forms, options: NewtonOptions = NewtonOptions()):
         if options.linear_solver not in ("lu", "krylov"):
@@ -105,11 +107,13 @@ class BorderedSolver:
         self.owner = self.size - 1           # rank owning s: the last one, after all fields
         V = fm.V
         self.bs = compat.block_size(V)
-        self._u_values = compat.values(fm.u)    # the local array of forms.u (fixed)
+        self._u_values = compat.values(fm.u)    # the local arrays of forms.u, forms.u_n (fixed)
+        self._un_values = compat.values(fm.u_n)
         self.n_f = compat.owned_nodes(V) * self.bs
         self._u_owned = self._u_values[:self.n_f]
-        # the storage of forms.s and forms.dt, read and written in every callback
+        # the storage of forms.s, forms.s_n and forms.dt, read and written in every callback
         self._s_value, self._dt_value = compat.constant_array(fm.s), compat.constant_array(fm.dt)
+        self._s_n_value = compat.constant_array(fm.s_n)
         self.N_f = compat.global_nodes(V) * self.bs
         self.f0 = compat.node_range(V)[0] * self.bs
         self.has_s = fm.evolve_s
@@ -223,6 +227,59 @@ class BorderedSolver:
         elif self.has_s:
             self._s_value[()] = xa[self.n_f] * self.x_scale[self.n_f]
         return not bad
+
+    # --- the state, in physical units: the owned field entries, then s on the last rank -----
+    def set_iterate(self, state: np.ndarray):
+        """forms.u and forms.s <- state (the Newton iterate; collective)."""
+        self._load(state, self._u_values, self.forms.u, self._s_value)
+
+    def set_base(self, state: np.ndarray):
+        """forms.u_n and forms.s_n <- state (the base of the step; collective)."""
+        self._load(state, self._un_values, self.forms.u_n, self._s_n_value)
+
+    def _load(self, state, values, function, s_storage):
+        values[:self.n_f] = state[:self.n_f]
+        s = state[self.n_f] if self.n_s else None
+        if self.size > 1:
+            compat.scatter_forward(function)
+            if self.has_s:
+                s = self.comm.bcast(s, root=self.owner)
+        if self.has_s:
+            s_storage[()] = s
+
+    def set_step(self, h: float):
+        """forms.dt <- the h of the step's equation (u - base)/h = f(u)."""
+        self._dt_value[()] = h
+
+    def iterate(self) -> np.ndarray:
+        """The Newton iterate forms.u, forms.s in the state layout (a copy)."""
+        out = np.empty(self.n_loc)
+        out[:self.n_f] = self._u_owned
+        if self.n_s:
+            out[self.n_f] = float(self._s_value)
+        return out
+
+    def stress(self) -> float:
+        """s of the Newton iterate (every rank)."""
+        return float(self._s_value)
+
+    def fields(self) -> np.ndarray:
+        """The local array of forms.u (owned entries, then ghosts; a view: copy to keep)."""
+        return self._u_values
+
+    def base_fields(self) -> np.ndarray:
+        """The local array of forms.u_n (a view)."""
+        return self._un_values
+
+    def rate(self, state: np.ndarray) -> np.ndarray:
+        """du/dt = f(u) at state: minus the residual of (u - base)/h - f(u) with base = u and
+        h = 1, unscaled (collective)."""
+        self.set_iterate(state)
+        self.set_base(state)
+        self.set_step(1.0)
+        self.pack(out=self.x.array)
+        self.residual(None, self.x, self.r)
+        return -self.r.array_r * self.x_scale
 
     def _sum(self, local: float) -> float:
         return local if self.size == 1 else self.comm.allreduce(local, op=MPI.SUM)

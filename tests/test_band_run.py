@@ -8,7 +8,8 @@ import pytest
 from mpi4py import MPI
 
 from fem_gouge import scenario
-from fem_gouge.band import SERIES_COLUMNS, BandProblem
+from fem_gouge.band import BandProblem
+from fem_gouge.band_outputs import SERIES_COLUMNS
 from fem_gouge.widths import level_set_width
 from fem_gouge.runner import stepper_options
 from fem_gouge.stepping import AdaptiveStepper
@@ -107,8 +108,9 @@ def test_same_forms_and_solver_run_on_a_2d_layer():
     row = prob.series_row()
     assert row["stress"] > scn.params.s0 and row["a_center"] < 0.5 * scn.params.a0
     # x-invariance on the nodes themselves (profile() samples only the mid-line x = W/2)
-    ys = np.round(compat.dof_coordinates(prob.Q)[:, 1], 12)
-    chi_nodes = compat.values(prob.fields["chi"])
+    chi_field = prob.output_fields()["chi"]
+    ys = np.round(compat.dof_coordinates(chi_field.function_space)[:, 1], 12)
+    chi_nodes = compat.values(chi_field)
     for yv in np.unique(ys):
         chi = chi_nodes[ys == yv]
         assert chi.size >= 2

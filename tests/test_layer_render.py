@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fem_gouge import render
-from fem_gouge.band import SERIES_COLUMNS
+from fem_gouge.band_outputs import SERIES_COLUMNS
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,8 @@ import pytest
 from mpi4py import MPI
 
 from fem_gouge import compat, scenario
-from fem_gouge.band import SERIES_COLUMNS, BandProblem
+from fem_gouge.band import BandProblem
+from fem_gouge.band_outputs import SERIES_COLUMNS
 from fem_gouge.runner import simulate
 
 END = 0.17      # just past the stress peak: the band has formed
