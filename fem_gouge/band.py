@@ -3,7 +3,7 @@ s(t); with kind = 'layer' the same equations on the 2-D layer [0, W] x [-L, L].
 
     scn = scenario.load("disorder-limited")
     prob = BandProblem(scn)                       # comm=MPI.COMM_WORLD
-    stepper = AdaptiveStepper(prob, runner.stepper_options(scn))
+    stepper = AdaptiveStepper(prob, scn.stepper_options())
     stepper.run(scn.loading.end_strain / scn.loading.gdot)
     prob.series_row(), prob.profile()
 
@@ -25,7 +25,7 @@ from . import layer as layer_mod
 from . import mesh as mesh_mod
 from .band_outputs import SERIES_COLUMNS, AcceptedStep, BandOutputs
 from .forms import BandForms
-from .solver import BorderedSolver, NewtonOptions
+from .solver import BorderedSolver
 
 
 class BandProblem:
@@ -36,10 +36,10 @@ class BandProblem:
     def __init__(self, scn, comm=MPI.COMM_WORLD, mesh=None):
         self.scn, self.P, self.comm = scn, scn.params, comm
         self.mesh = mesh if mesh is not None else mesh_mod.from_options(
-            comm, scn.mesh, layer=scn.kind == "layer")
+            comm, scn.mesh, layer=scn.dim == 2)
         self.L = scn.mesh.L
         self.forms = fm = BandForms(self.P, self.mesh, scn.loading.gdot)
-        self.solver = BorderedSolver(fm, NewtonOptions.from_solver_options(scn.solver))
+        self.solver = BorderedSolver(fm, scn.solver.newton_options())
         self.bs = compat.block_size(fm.V)
         self.n_f = self.solver.n_f
         self.owns_s = bool(self.solver.n_s)

@@ -16,8 +16,8 @@ key (ghost copies dropped); restore() asks the freshly built problem for its own
 checkpoint_state() keys), picks the values of each rank's keys on rank 0 and scatters them, so
 restore_state() receives arrays in its local layout, as if the run had never stopped.  The
 stepper's difference array D is laid out as problem.state(), whose keys are those of the
-problem's "state" entry.  A serial problem without Distributed entries (PointProblem, comm None)
-is stored as it is.
+problem's "state" entry.  A serial problem without Distributed entries (PointProblem) is stored
+as it is.
 
 Files are written to temporary names and renamed: the data file has a new name per content, and
 meta.json, replaced last, names it, so the checkpoint on disk is always the old one or the new
@@ -98,8 +98,7 @@ def mesh_hash(mesh, comm) -> str:
                              dtype=np.float64)
     cells = np.sort(index[compat.cell_geometry_nodes(mesh)[:compat.num_cells_local(mesh)]],
                     axis=1)
-    parts = [(index[:n_own], x, cells)] if comm is None or comm.size == 1 else \
-        comm.gather((index[:n_own], x, cells), root=0)
+    parts = comm.gather((index[:n_own], x, cells), root=0)
     digest = None
     if parts is not None:
         idx = np.concatenate([p[0] for p in parts])
@@ -111,8 +110,7 @@ def mesh_hash(mesh, comm) -> str:
         for a in (idx[order].astype("<i8"), xs[order].astype("<f8"), cs.astype("<i8")):
             h.update(np.ascontiguousarray(a).tobytes())
         digest = h.hexdigest()
-    if comm is not None and comm.size > 1:
-        digest = comm.bcast(digest, root=0)
+    digest = comm.bcast(digest, root=0)
     try:
         _MESH_HASHES[mesh] = digest
     except TypeError:
@@ -154,8 +152,6 @@ def _all_entries(stepper, problem) -> dict:
 
 def _gather(comm, obj):
     """[obj of every rank] on rank 0 (None elsewhere)."""
-    if comm is None or comm.size == 1:
-        return [obj]
     return comm.gather(obj, root=0)
 
 
@@ -164,8 +160,7 @@ def save(directory: Path, comm, stepper, problem, meta: dict):
     """Write the checkpoint of the current accepted step (collective): gather the state to rank
     0, which writes one data file and then meta.json."""
     directory = Path(directory)
-    rank = comm.rank if comm is not None else 0
-    size = comm.size if comm is not None else 1
+    rank, size = comm.rank, comm.size
     entries = _all_entries(stepper, problem)
     dist = {k: (v.keys, v.values) for k, v in entries.items() if isinstance(v, Distributed)}
     gathered = _gather(comm, dist)
@@ -187,8 +182,7 @@ def save(directory: Path, comm, stepper, problem, meta: dict):
                                        "options_sha256": options_sha, "mesh_sha256": mesh_sha})
         except Exception as exc:       # every rank must learn that the checkpoint failed
             error = f"{type(exc).__name__}: {exc}"
-    if comm is not None and comm.size > 1:
-        error = comm.bcast(error, root=0)
+    error = comm.bcast(error, root=0)
     if error is not None:
         raise OSError(f"cannot write the checkpoint in {directory}: {error}")
 
@@ -342,7 +336,7 @@ def restore(directory: Path, comm, stepper, problem):
     number of ranks (collective).  Everything is verified first; a damaged, foreign or
     mismatched checkpoint raises the same ParameterError on every rank and loads nothing."""
     directory = Path(directory)
-    rank = comm.rank if comm is not None else 0
+    rank = comm.rank
     entries = _all_entries(stepper, problem)      # the layout of this run
     layout = {k: (v.keys, v.values.shape) for k, v in entries.items()
               if isinstance(v, Distributed)}
@@ -365,10 +359,9 @@ def restore(directory: Path, comm, stepper, problem):
             verdict = str(exc)
         except Exception as exc:       # never leave the other ranks waiting
             verdict = f"checkpoint {directory} cannot be restored ({type(exc).__name__}: {exc})"
-    if comm is not None and comm.size > 1:
-        verdict = comm.bcast(verdict, root=0)
+    verdict = comm.bcast(verdict, root=0)
     if verdict is not None:
         raise ParameterError(verdict)
-    mine = parts[0] if comm is None or comm.size == 1 else comm.scatter(parts, root=0)
+    mine = comm.scatter(parts, root=0)
     stepper.state = _stepper_state(mine)
     problem.restore_state(mine)

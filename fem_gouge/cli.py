@@ -95,7 +95,7 @@ def cmd_sweep(args):
     except ValueError:
         raise ParameterError("--chibar and --gdot take comma-separated numbers") from None
     out = _out_path(args.out, Path("results") / "sweep")
-    if parallel.size(parallel.world()) > 1:
+    if parallel.world().size > 1:
         raise parallel.mark_collective(ParameterError(
             "sweep runs its cases in processes of its own (--jobs); start it without mpirun"))
     sweep(args.base, chibars, gdots, kappa0s, out=out, overrides=_parse_sets(args.set),
@@ -106,7 +106,7 @@ def cmd_sweep(args):
 
 
 def _rank() -> int:
-    return parallel.rank(parallel.world())
+    return parallel.world().rank
 
 
 def _exit(exc: BaseException) -> int:

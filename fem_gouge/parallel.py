@@ -13,7 +13,9 @@ Under mpirun one rank that leaves early hangs the others in their next collectiv
   a collective call, and MPI_Abort ends the whole job with that code.
 
 The communicator is mpi4py's COMM_WORLD, imported only when the process was started by an MPI
-launcher, so that a serial run of a homogeneous scenario never loads MPI.
+launcher; otherwise SELF, a serial stand-in with the same interface, so that a serial run of a
+homogeneous scenario never loads MPI (MPI_Init alone takes ~0.35 s here, a quarter of such a
+run).
 """
 from __future__ import annotations
 
@@ -40,27 +42,52 @@ def launcher_rank() -> int:
     return 0
 
 
+class SerialComm:
+    """The calls of an mpi4py communicator that fem_gouge makes, on one process: MPI.COMM_SELF
+    without loading MPI."""
+
+    rank, size = 0, 1
+
+    def bcast(self, obj, root=0):
+        return obj
+
+    def allreduce(self, obj, op=None):
+        return obj
+
+    def gather(self, obj, root=0):
+        return [obj]
+
+    allgather = gather
+
+    def scatter(self, parts, root=0):
+        return parts[0]
+
+    def barrier(self):
+        pass
+
+
+SELF = SerialComm()
+
+
 def world():
-    """COMM_WORLD when started by an MPI launcher (or once mpi4py is loaded), else None."""
+    """COMM_WORLD when started by an MPI launcher (or once mpi4py is loaded), else SELF."""
     if launched_by_mpi() or "mpi4py.MPI" in sys.modules:
         from mpi4py import MPI
         return MPI.COMM_WORLD
-    return None
+    return SELF
 
 
-def size(comm) -> int:
-    return 1 if comm is None else comm.size
-
-
-def rank(comm) -> int:
-    return 0 if comm is None else comm.rank
+def mpi_world():
+    """mpi4py's COMM_WORLD (loading MPI): the ranks of a problem on a mesh."""
+    from mpi4py import MPI
+    return MPI.COMM_WORLD
 
 
 def prepare_error_handling():
     """Create the communicator that leave() uses (collective: call on every rank at start)."""
     global _error_comm
     comm = world()
-    if comm is not None and comm.size > 1 and _error_comm is None:
+    if comm.size > 1 and _error_comm is None:
         _error_comm = comm.Dup()
 
 
@@ -76,8 +103,8 @@ def is_collective(exc: BaseException) -> bool:
 
 def agree(comm, fn, *args, **kwargs):
     """fn(*args, **kwargs) evaluated on rank 0 only; its value on every rank, or its exception
-    raised on every rank (marked collective).  Serial (comm None or of size 1): just fn()."""
-    if size(comm) == 1:
+    raised on every rank (marked collective).  Serial (comm of size 1): just fn()."""
+    if comm.size == 1:
         try:
             return fn(*args, **kwargs)
         except Exception as exc:
@@ -113,7 +140,7 @@ def leave(code: int, message: str, collective: bool) -> int:
     (rank 0 prints every distinct message); if not, this rank prints its message and aborts
     the job with `code` (MPI_Abort), which ends the ranks waiting in a collective call."""
     comm = world()
-    if comm is None or comm.size == 1:
+    if comm.size == 1:
         _print(message)
         return code
     if collective:

@@ -11,21 +11,20 @@ truncation error); three unknowns make keeping a Jacobian pointless.
 from __future__ import annotations
 
 import numpy as np
-from mpi4py import MPI
 
-from . import energy, laws, problem
+from . import energy, laws, parallel, problem
 from .numerics import complex_step_jacobian, positive_fraction
 from .scenario import Scenario
 
 
 class PointProblem:
     """Implicit steps of the homogeneous equations, in the stepping protocol
-    (fem_gouge.problem.Problem)."""
+    (fem_gouge.problem.Problem); serial (comm: fem_gouge.parallel.SELF)."""
 
-    comm = MPI.COMM_SELF
-
-    def __init__(self, scn: Scenario):
-        self.scn = scn
+    def __init__(self, scn: Scenario, comm=parallel.SELF):
+        if comm.size != 1:
+            raise ValueError("PointProblem is serial: three unknowns are not distributed")
+        self.scn, self.comm = scn, comm
         self.P = scn.params
         self.gdot = scn.loading.gdot
         self.breakage = self.P.kappa0 > 0.0

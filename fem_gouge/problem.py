@@ -1,7 +1,8 @@
-"""What a problem is: the protocol the time stepper (fem_gouge.stepping) and the runner
-(fem_gouge.runner) use, implemented by the homogeneous problem (fem_gouge.point.PointProblem)
-and by the band and layer problem (fem_gouge.band.BandProblem); and the two rules every problem
-applies alike: which states are admissible and how large each unknown is for the error norm."""
+"""What a problem is: the protocols the time stepper (Steppable) and the runner (Problem) use,
+implemented by the homogeneous problem (fem_gouge.point.PointProblem) and by the band and layer
+problem (fem_gouge.band.BandProblem); and the two rules every problem applies alike: which
+states are admissible and how large each unknown is for the error norm.  A band or layer
+problem also offers profile() and field_writer(path) (fem_gouge.band_outputs, output)."""
 from __future__ import annotations
 
 from typing import Protocol
@@ -13,44 +14,61 @@ S_MAGNITUDE_FLOOR = 1e-3    # times s0: |s| below it is measured against this fl
 VIOLATIONS = ("non-finite state", "chi <= 0", "a <= 0", "a increased (a must be non-increasing)")
 
 
-class Problem(Protocol):
-    """The stepping protocol (the layout of a state is the problem's own: its locally owned
-    entries; every method is collective on comm)."""
+class Steppable(Protocol):
+    """What the time stepper (fem_gouge.stepping.AdaptiveStepper) asks of a problem.  A state
+    is an array of the problem's locally owned entries; every method is collective on comm."""
 
-    comm: object                 # mpi4py communicator (MPI.COMM_SELF for a serial problem)
-    series_columns: tuple        # the problem's series columns (fem_gouge.series.UNITS names)
-    series_batch: int            # accepted steps whose series rows are computed together
+    comm: object      # an mpi4py communicator, or fem_gouge.parallel.SELF for a serial problem
 
     def state(self) -> np.ndarray:
         """The accepted state."""
 
     def rate(self) -> np.ndarray:
-        """du/dt = f(u) at the accepted state."""
+        """du/dt = f(u) at the accepted state (the layout of state())."""
 
     def magnitude(self, u: np.ndarray) -> np.ndarray:
-        """The size of each entry of u against which the relative tolerance is measured."""
+        """The size of each entry of u against which the relative tolerance is measured
+        (magnitudes below)."""
 
     def error_blocks(self) -> list:
-        """Slices of the state whose RMS errors are compared (the worst block counts)."""
+        """Groups of entries (slices of the state: one field, or the stress); the error norm
+        is the worst block's root mean square rather than the worst entry, so that a sharp
+        front crossing a few nodes does not set the step alone.  Optional: without it the norm
+        is the worst entry's."""
 
     def try_step(self, t: float, h: float, base=None, guess=None, newton=None,
                  jacobian: str = "every") -> tuple:
-        """Solve (u - base)/h = f(u) by Newton from guess: (ok, iterations, reason)."""
+        """Solve (u - base)/h = f(u) for the state at the end of the step by a Newton iteration
+        from u = guess (None: the accepted state), each update dy passed to newton.check(k, dy)
+        (a fem_gouge.stepping.NewtonTest) until it says converged or diverged.  jacobian
+        'kept': df/du may be kept from an earlier state (simplified Newton), 'fresh': evaluated
+        at the guess, 'every': at every iteration.  Returns (ok, iterations, reason): ok False
+        when Newton fails (reason starting with "Newton") or the result is not admissible
+        (VIOLATIONS)."""
 
     def trial_state(self) -> np.ndarray:
         """The result of the last successful try_step."""
 
     def accept(self, dt: float) -> None:
-        """Make the trial state the accepted one."""
+        """Make the trial state the accepted one; dt is the step's length."""
+
+
+class Problem(Steppable, Protocol):
+    """What the runner (fem_gouge.runner) asks of a problem besides stepping: its outputs and
+    checkpoints."""
+
+    scn: object                  # the Scenario it solves
+    series_columns: tuple        # its series columns (units in fem_gouge.output.UNITS)
+    series_batch: int            # accepted steps whose series rows are computed together
 
     def take_series(self) -> dict:
-        """The series columns of the steps accepted since the last call."""
+        """The series columns of the steps accepted since the last call ({column: array})."""
 
     def series_row(self) -> dict:
         """The series row of the accepted state."""
 
     def checkpoint_state(self) -> dict:
-        """Everything needed to continue from the accepted state."""
+        """Everything needed to continue from the accepted state (fem_gouge.checkpoint)."""
 
     def restore_state(self, data: dict) -> None:
         """Continue from checkpoint_state()."""

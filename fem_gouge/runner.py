@@ -29,7 +29,7 @@ from . import checkpoint, output, parallel, scenario as scenario_mod, signals
 from .params import ParameterError
 from .progress import Progress
 from .scenario import Scenario
-from .stepping import AdaptiveStepper, StepperOptions, StepSizeError
+from .stepping import AdaptiveStepper, StepSizeError
 
 
 class SolverError(RuntimeError):
@@ -68,20 +68,24 @@ def resolve(scn, overrides: dict | None = None) -> Scenario:
     return scn.with_options(**overrides) if overrides else scn
 
 
+# the problem class of each spatial dimension (Scenario.dim): module, class
+PROBLEMS = {0: ("point", "PointProblem"), 1: ("band", "BandProblem"), 2: ("band", "BandProblem")}
+
+
+def problem_comm(scn: Scenario, comm=None):
+    """The ranks a scenario's problem runs on: a homogeneous one alone (parallel.SELF), one on
+    a mesh on comm (default: mpi4py's COMM_WORLD)."""
+    if scn.dim == 0:
+        return parallel.SELF
+    return comm if comm is not None and comm is not parallel.SELF else parallel.mpi_world()
+
+
 def build_problem(scn: Scenario, comm=None):
-    if scn.kind == "homogeneous":
-        from .point import PointProblem
-        return PointProblem(scn)
-    from mpi4py import MPI
-    from .band import BandProblem
-    return BandProblem(scn, comm=comm or MPI.COMM_WORLD)
-
-
-def stepper_options(scn: Scenario) -> StepperOptions:
-    g, sol = scn.loading.gdot, scn.solver
-    return StepperOptions(method=sol.integrator, rtol=sol.rtol, dt_initial=sol.dt_initial_strain / g,
-                          dt_max=sol.dt_max_strain / g, dt_min=sol.dt_min, fixed=sol.fixed_dt,
-                          newton_rtol=sol.newton_rtol, newton_max_it=sol.newton_max_it)
+    """The problem of scn (PROBLEMS) on problem_comm(scn, comm)."""
+    import importlib
+    module, name = PROBLEMS[scn.dim]
+    cls = getattr(importlib.import_module(f".{module}", __package__), name)
+    return cls(scn, comm=problem_comm(scn, comm))
 
 
 def milestone_strains(scn: Scenario) -> list[float]:
@@ -107,7 +111,7 @@ def simulate(scn: Scenario, problem=None, stepper=None, on_step=None,
     needs_state(info) -> True forces for a step (and every milestone step is).
     Returns (series, stepper), series holding the rows of this call as numpy arrays."""
     problem = problem or build_problem(scn)
-    stepper = stepper or AdaptiveStepper(problem, stepper_options(scn))
+    stepper = stepper or AdaptiveStepper(problem, scn.stepper_options())
     g = scn.loading.gdot
     columns = series_columns(problem)
     series = {c: [] for c in columns}      # per column, one array per batch of rows
@@ -174,11 +178,10 @@ def run(scn, out=None, overrides=None, force=False, quiet=False, comm=None) -> R
     result."""
     agreeing = comm if comm is not None else parallel.world()
     scn = parallel.agree(agreeing, resolve, scn, overrides)
-    if scn.kind == "homogeneous":
-        if parallel.size(agreeing) > 1:
-            return parallel.agree(agreeing, _run, scn, out, force, quiet, None)
-        return _run(scn, out, force, quiet, None)
-    return _run(scn, out, force, quiet, comm if comm is not None else _comm_world())
+    ranks = problem_comm(scn, comm)
+    if ranks.size < agreeing.size:          # a homogeneous run under mpirun: rank 0 alone
+        return parallel.agree(agreeing, _run, scn, out, force, quiet, ranks)
+    return _run(scn, out, force, quiet, ranks)
 
 
 def _run(scn: Scenario, out, force: bool, quiet: bool, comm) -> RunResult:
@@ -190,11 +193,11 @@ def _run(scn: Scenario, out, force: bool, quiet: bool, comm) -> RunResult:
         try:
             problem = build_problem(scn, comm)
         except BaseException:
-            if claim is not None and parallel.rank(comm) == 0:
+            if claim is not None and comm.rank == 0:
                 claim.discard()
                 claim.release()
             raise
-        stepper = AdaptiveStepper(problem, stepper_options(scn))
+        stepper = AdaptiveStepper(problem, scn.stepper_options())
         return _execute(scn, problem, stepper, claim, comm, quiet, prior=None)
 
 
@@ -209,26 +212,20 @@ def resume(directory, quiet=False, comm=None) -> RunResult:
         try:
             meta = parallel.agree(agreeing, _read_checkpoint_meta, claim)
             scn = parallel.agree(agreeing, scenario_mod.from_options, meta["scenario"])
-            if scn.kind == "homogeneous" and parallel.size(agreeing) > 1:
+            comm = problem_comm(scn, comm)
+            if comm.size < agreeing.size:
                 raise parallel.mark_collective(ParameterError(
                     f"{claim.out} is a homogeneous run: resume it without mpirun"))
-            if comm is None and scn.kind != "homogeneous":
-                comm = _comm_world()
             problem = build_problem(scn, comm)
-            stepper = AdaptiveStepper(problem, stepper_options(scn))
+            stepper = AdaptiveStepper(problem, scn.stepper_options())
             checkpoint.restore(ckpt, comm, stepper, problem)
             parallel.agree(comm, _rewind_outputs, claim.stage, meta)
         except BaseException:
-            if parallel.rank(agreeing) == 0:    # back as it was, with its checkpoint
+            if agreeing.rank == 0:    # back as it was, with its checkpoint
                 claim.put_back()
                 claim.release()
             raise
         return _execute(scn, problem, stepper, claim, comm, quiet, prior=meta)
-
-
-def _comm_world():
-    from mpi4py import MPI
-    return MPI.COMM_WORLD
 
 
 def _read_checkpoint_meta(claim) -> dict:
@@ -261,7 +258,7 @@ def _rewind_outputs(stage: Path, meta: dict):
 def _execute(scn, problem, stepper, claim, comm, quiet, prior) -> RunResult:
     """Step to the end, writing into the claim's staging directory; finish, or on a signal stop
     cleanly (see module)."""
-    rank = parallel.rank(comm)
+    rank = comm.rank
     stop = signals.STOP
     stage = claim.stage if claim is not None else None
     writers, on_step, needs_state = [], None, None
@@ -361,7 +358,7 @@ def _save_checkpoint(scn, problem, stepper, stage, comm, wall):
 def _companions(scn: Scenario) -> dict:
     """Cheap comparison curves for the plots: a homogeneous run with breakage is drawn beside
     the same run without breakage (Fig. 2)."""
-    if scn.kind != "homogeneous" or scn.params.kappa0 == 0.0:
+    if scn.dim != 0 or scn.params.kappa0 == 0.0:
         return {}
     series, _ = simulate(scn.with_options(kappa0=0.0))
     return {f"{scn.name} (no breakage)": series}

@@ -30,9 +30,9 @@ import numpy as np
 
 from .params import (MAX_LIST, Params, ParameterError, _p, check_value, field_kind,
                      validate_fields)
-from .stepping import METHODS
+from .stepping import METHODS, StepperOptions
 
-KINDS = ("homogeneous", "band", "layer")
+KINDS = {"homogeneous": 0, "band": 1, "layer": 2}   # kind -> spatial dimension of its problem
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 MAX_FILE_BYTES = 1 << 20          # a scenario file is a few hundred bytes; refuse above 1 MiB
 MAX_DESCRIPTION = 2000
@@ -163,6 +163,20 @@ class SolverOptions:
     def __post_init__(self):
         validate_fields(self)
 
+    def stepper_options(self, gdot: float) -> StepperOptions:
+        """The time stepper's settings (fem_gouge.stepping), steps given as strains at gdot."""
+        return StepperOptions(method=self.integrator, rtol=self.rtol,
+                              dt_initial=self.dt_initial_strain / gdot,
+                              dt_max=self.dt_max_strain / gdot, dt_min=self.dt_min,
+                              fixed=self.fixed_dt, newton_rtol=self.newton_rtol,
+                              newton_max_it=self.newton_max_it)
+
+    def newton_options(self):
+        """The band solver's Newton settings (fem_gouge.solver.NewtonOptions)."""
+        from .solver import NewtonOptions      # PETSc: only band and layer runs need it
+        return NewtonOptions(rtol=self.newton_rtol, max_it=self.newton_max_it,
+                             linear_solver=self.linear_solver)
+
 
 @dataclass(frozen=True)
 class OutputOptions:
@@ -219,17 +233,26 @@ class Scenario:
                                      f"{type(getattr(self, group)).__name__}")
         self._check_across_groups()
 
+    @property
+    def dim(self) -> int:
+        """The spatial dimension of the problem: 0 (homogeneous, no mesh), 1 (band), 2 (layer)."""
+        return KINDS[self.kind]
+
+    def stepper_options(self) -> StepperOptions:
+        """The time stepper's settings, from the [solver] table at this scenario's gdot."""
+        return self.solver.stepper_options(self.loading.gdot)
+
     def _check_across_groups(self):
         ini, P = self.initial, self.params
-        peak = ini.chibar if self.kind == "homogeneous" else ini.chibar + ini.chip
-        what = "chibar" if self.kind == "homogeneous" else "chibar + chip"
+        peak = ini.chibar if self.dim == 0 else ini.chibar + ini.chip
+        what = "chibar" if self.dim == 0 else "chibar + chip"
         if not peak < P.chi_hat0:
             raise ParameterError(
                 f"{what} = {peak:g} is not below chi_hat0 = {P.chi_hat0:g}: chi relaxes towards "
                 "chi_hat0, so a gouge starting at or above it only compacts, with no strain "
                 "softening and no shear band (lower chibar or chip, or raise chi_hat0; see "
                 "docs/model.md)")
-        if self.kind == "layer" and ini.perturbation == "random" \
+        if self.dim == 2 and ini.perturbation == "random" \
                 and ini.correlation_length > MAX_CORRELATION * self.mesh.W:
             raise ParameterError(
                 f"correlation_length = {ini.correlation_length:g} m exceeds {MAX_CORRELATION:g} W "

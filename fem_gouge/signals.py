@@ -27,9 +27,9 @@ class StopRequest:
         if self.signum is None:
             self.signum = signum
 
-    def requested(self, comm=None) -> bool:
-        """Whether a stop was requested on any rank (collective when comm has several)."""
-        if comm is not None and comm.size > 1:
+    def requested(self, comm) -> bool:
+        """Whether a stop was requested on any rank of comm (collective)."""
+        if comm.size > 1:
             return bool(comm.allreduce(int(self.signum is not None)))
         return self.signum is not None
 

@@ -50,14 +50,15 @@ converged) is not assembled, so a step of k iterations costs k residuals, not k 
 NewtonTest (`solve()`) it is plain Newton to rtol/atol with a fresh Jacobian at every iteration.
 
 Line search: 'basic' (the full Newton step) after a positivity pre-check that halves the
-step until chi > 0 and a > 0 at every node (as fem_gouge.point does).  Backtracking ('bt', kept
-as an option) was tried first and stalls at the stress peak: the chi source is exponentially
+step until chi > 0 and a > 0 at every node (fem_gouge.numerics.positive_fraction, as
+fem_gouge.point does).  Backtracking ('bt', still reachable through PETSc's options database)
+was tried first and stalls at the stress peak: the chi source is exponentially
 stiff, the merit function ||F||^2 has shallow local minima along the Newton direction, and bt
 stops there (DIVERGED_LINE_SEARCH at ||F|| ~ 0.16 with a fixed step where the damped full step
 converges quadratically).  The pre-check keeps the iterates in the domain where exp(-1/chi)
 and sqrt(1/a) are defined; any other failure (NaN/Inf residual, no convergence in max_it) is
 reported as ok=False and the step controller cuts the step.  The residual is set to Inf at
-trial points with chi <= 0 or a <= 0 (reachable only through 'bt' or user options).
+trial points with chi <= 0 or a <= 0 (reachable only through such user options).
 """
 from __future__ import annotations
 
@@ -69,6 +70,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from . import compat
+from .numerics import positive_fraction
 from .params import ParameterError
 
 KRYLOV_RTOL = 1e-9   # relative residual reduction of one Krylov solve
@@ -77,16 +79,12 @@ _REASON = PETSc.SNES.ConvergedReason
 
 @dataclass(frozen=True)
 class NewtonOptions:
-    rtol: float = 1e-10          # relative residual reduction
+    """Newton's settings; a run's come from its scenario's [solver] table
+    (fem_gouge.scenario.SolverOptions.newton_options), which holds their defaults."""
+    rtol: float                  # relative residual reduction
+    max_it: int
+    linear_solver: str           # 'lu' (sparse LU) or 'krylov' (FGMRES + fieldsplit/BoomerAMG)
     atol: float = 1e-13          # absolute floor on the dimensionless residual 2-norm
-    max_it: int = 30
-    linear_solver: str = "lu"    # 'lu' (sparse LU) or 'krylov' (FGMRES + fieldsplit/BoomerAMG)
-    line_search: str = "basic"   # 'basic' (full step after the positivity pre-check) or 'bt'
-
-    @classmethod
-    def from_solver_options(cls, so):
-        """From a scenario's [solver] table (SolverOptions)."""
-        return cls(rtol=so.newton_rtol, max_it=so.newton_max_it, linear_solver=so.linear_solver)
 
 
 class BorderedSolver:
@@ -94,12 +92,10 @@ class BorderedSolver:
     It alone maps the problem's state (set_iterate, set_base, iterate, rate) to the forms and
     to the dimensionless Newton vector (pack, unpack)."""
 
-    def __init__(self, forms, options: NewtonOptions = NewtonOptions()):
+    def __init__(self, forms, options: NewtonOptions):
         if options.linear_solver not in ("lu", "krylov"):
             raise ParameterError(f"linear_solver = {options.linear_solver!r}: expected 'lu' or "
                                  "'krylov'")
-        if options.line_search not in ("bt", "basic"):
-            raise ParameterError(f"line_search = {options.line_search!r}: expected bt or basic")
         self.forms, self.options = forms, options
         fm = forms
         self.comm = fm.comm
@@ -148,7 +144,6 @@ class BorderedSolver:
         self._row_scale = np.empty(self.n_loc)
         self._row_scale_f = self._row_scale[:self.n_f]
         self._row_scale_dt = None
-        self._trial_fields = np.empty(self.n_f)   # x - y in the positivity pre-check
         self._dy = np.empty(self.n_loc)           # the update in physical units
 
         # PETSc objects
@@ -407,7 +402,7 @@ class BorderedSolver:
         prefix = f"fem_gouge_band{BorderedSolver._count}_"
         o = self.options
         opts = PETSc.Options()
-        opts[prefix + "snes_linesearch_type"] = o.line_search
+        opts[prefix + "snes_linesearch_type"] = "basic"
         snes = PETSc.SNES().create(self.comm)
         snes.setOptionsPrefix(prefix)
         snes.setFunction(self.residual, self.r)
@@ -458,11 +453,7 @@ class BorderedSolver:
 
     def _positivity_precheck(self, x, y):
         """Halve the Newton step (PETSc: x_new = x - lambda y) until chi, a > 0 everywhere."""
-        xa, ya = x.array_r[:self.n_f], y.array_r[:self.n_f]
-        lam = 1.0
-        if not np.subtract(xa, ya, out=self._trial_fields).min(initial=np.inf) > 0.0:
-            while lam > 1e-4 and np.any(xa - lam * ya <= 0.0):
-                lam *= 0.5
+        lam = positive_fraction(x.array_r[:self.n_f], -y.array_r[:self.n_f])
         if self.size > 1:
             lam = self.comm.allreduce(lam, op=MPI.MIN)
         if lam < 1.0:

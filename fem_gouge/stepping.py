@@ -4,33 +4,15 @@ Reichelt (The MATLAB ODE suite, SIAM J. Sci. Comput. 18, 1997; the algorithm of 
 and SciPy's BDF), with a simplified Newton iteration whose Jacobian is kept over many steps.
 
 Methods (the scenario option `integrator`):
-  'bdf'    variable order 1..5 (the default): the order and the step follow the local error
+  'ndf'    variable order 1..5 with the Klopfenstein-Shampine NDF coefficients at orders 2-4
+           (the default, as ode15s): the order and the step follow the local error
+  'bdf'    variable order 1..5, plain BDF
   'bdf2'   variable order 1..2
   'euler'  backward Euler (order 1 only)
 
-The controller knows nothing of the physics.  A problem offers:
-
-    comm                      an mpi4py communicator (None for a serial problem)
-    state() -> ndarray        the locally owned entries of the accepted state
-    rate() -> ndarray         du/dt = f(u) at the accepted state (same layout as state())
-    magnitude(u) -> ndarray   the size of each entry of u against which the relative tolerance
-                              is measured; e.g. |s| with a floor, chi^2 for chi (gdot_pl ~
-                              exp(-1/chi) makes d ln gdot_pl = dchi/chi^2)
-    error_blocks() -> [slices]   (optional) groups of local entries (one field, or the
-                              stress); norms are then the worst block's root mean square rather
-                              than the worst entry, so that a sharp front crossing a few nodes
-                              does not set the step alone
-    try_step(t, h, base, guess, newton, jacobian) -> (ok, newton_its, reason)
-                              solve  (u - base)/h = f(u)  for the state at the end of the step by
-                              a Newton iteration from u = guess (None: the accepted state), each
-                              update dy passed to newton.check(k, dy) (a NewtonTest) until it
-                              says converged or diverged; jacobian 'kept': the problem may keep
-                              df/du from an earlier state (a simplified Newton method), 'fresh':
-                              evaluate it at the guess, 'every': at every iteration.  ok is
-                              False when Newton fails (reason starting with "Newton") or the
-                              result is unphysical (any other reason).
-    trial_state() -> ndarray  the result of the last successful try_step
-    accept(dt)                make the trial state the accepted state; dt is the step's length
+The controller knows nothing of the physics: it asks a problem only what
+fem_gouge.problem.Steppable lists (state, rate, magnitude, error_blocks, try_step,
+trial_state, accept and its communicator).
 
 The BDF of order k with constant step h, written with the backward differences D^j u_n stored
 (scaled by h^j) in the rows of D, predicts u_pred = sum_{j<=k} D^j u_n and solves
@@ -84,11 +66,17 @@ NEWTON_MAX_IT = 4                                # adaptive steps: iterations be
 
 @dataclass
 class StepperOptions:
-    method: str = "bdf"           # 'bdf' (orders 1-5), 'bdf2' (orders 1-2), 'euler' (order 1)
-    rtol: float = 1e-4            # relative local error per step
-    dt_initial: float = 1e-3      # first step (s)
-    dt_min: float = 1e-12         # floor (s): below it the run stops with StepSizeError
-    dt_max: float = math.inf      # ceiling (s)
+    """The stepper's settings.  The first eight have no defaults: a run's come from its
+    scenario's [solver] table (fem_gouge.scenario.SolverOptions.stepper_options), which holds
+    the one set of defaults; the rest are constants of the algorithm."""
+    method: str                   # a key of METHODS
+    rtol: float                   # relative local error per step
+    dt_initial: float             # first step (s)
+    dt_min: float                 # floor (s): below it the run stops with StepSizeError
+    dt_max: float                 # ceiling (s)
+    fixed: bool                   # constant dt = min(dt_initial, dt_max), no error control
+    newton_rtol: float            # fixed steps: Newton's relative accuracy
+    newton_max_it: int            # full Newton (fixed steps, last resort): iteration limit
     growth_max: float = 10.0      # largest step growth factor
     shrink_min: float = 0.2       # smallest factor after an error rejection
     shrink_newton: float = 0.5    # factor after a failed Newton solve
@@ -97,9 +85,6 @@ class StepperOptions:
     # steps after it then rarely fail again (measured in benchmarks/README.md: at the same errors
     # ~30 % fewer rejections and ~8 % less time than 1, as SciPy's BDF has it)
     safety_rejected: float = 0.6
-    fixed: bool = False           # constant dt = min(dt_initial, dt_max), no error control
-    newton_rtol: float = 1e-10    # fixed steps: Newton's relative accuracy
-    newton_max_it: int = 30       # fixed steps: Newton iteration limit
 
     @property
     def max_order(self) -> int:
@@ -235,8 +220,8 @@ class AdaptiveStepper:
             self._ratio = np.empty(n)        # e / scale of _norm, and views of its blocks
             self._ratio_blocks = [self._ratio[b] for b in self._blocks]
             self._block_sizes = [max(len(range(n)[b]), 1) for b in self._blocks]
-        comm = getattr(self.problem, "comm", None)
-        self._comm = comm if comm is not None and comm.size > 1 else None
+        comm = self.problem.comm
+        self._comm = comm if comm.size > 1 else None      # None: norms without reductions
 
     # --- norms ---------------------------------------------------------------------------------
     def _norm(self, e, scale) -> float:

@@ -120,7 +120,7 @@ def sweep(base: str, chibars, gdots, kappa0s=(0.1, 0.0), out="results/sweep", ov
         raise ParameterError(f"--chip-ratio {chip_ratio!r}: give a finite number >= 0 "
                              "(chip = ratio x chibar)")
     scn = resolve(base, overrides)
-    if scn.kind != "band":
+    if scn.dim != 1:
         raise ParameterError(f"sweep needs a band scenario; {base!r} has kind {scn.kind!r}")
     end = scn.loading.end_strain
     overrides.update(profiles=(end,))

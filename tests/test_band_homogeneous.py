@@ -6,7 +6,6 @@ from mpi4py import MPI
 
 from fem_gouge import scenario
 from fem_gouge.band import BandProblem
-from fem_gouge.runner import stepper_options
 from fem_gouge.stepping import AdaptiveStepper
 
 point = pytest.importorskip("fem_gouge.point", reason="fem_gouge/point.py (PointProblem) missing")
@@ -19,8 +18,8 @@ def test_uniform_band_equals_point_problem(integrator, kappa0):
         end_strain=0.185, h_min=0.05, h_max=0.2)
     band = BandProblem(scn, comm=MPI.COMM_WORLD)
     pt = point.PointProblem(scn)
-    sb = AdaptiveStepper(band, stepper_options(scn))
-    sp = AdaptiveStepper(pt, stepper_options(scn))
+    sb = AdaptiveStepper(band, scn.stepper_options())
+    sp = AdaptiveStepper(pt, scn.stepper_options())
     t_end = scn.loading.end_strain / scn.loading.gdot
     peak = 0.0
     worst = 0.0

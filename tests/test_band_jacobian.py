@@ -8,6 +8,7 @@ from fem_gouge import compat
 from fem_gouge.forms import BandForms
 from fem_gouge.mesh import interval_mesh
 from fem_gouge.params import Params
+from fem_gouge.scenario import SolverOptions
 from fem_gouge.solver import BorderedSolver
 
 
@@ -36,7 +37,7 @@ def test_jacobian_matches_finite_differences(case):
     mesh = interval_mesh(MPI.COMM_WORLD, L=1.0, h_min=0.05, h_max=0.2, fine_width=0.3)
     fm = BandForms(P, mesh, gdot=0.1)
     assert fm.evolve_a == (P.kappa0 > 0)
-    solver = BorderedSolver(fm)
+    solver = BorderedSolver(fm, SolverOptions().newton_options())
     _state(fm, P)
     x0 = solver.pack()
     r0, J = solver.evaluate(x0)
@@ -73,11 +74,12 @@ def test_krylov_newton_step_matches_lu_and_index_sets_split_the_unknowns():
     mesh = interval_mesh(MPI.COMM_WORLD, L=1.0, h_min=0.05, h_max=0.2, fine_width=0.3)
     P = Params(D0=1e8)
     with pytest.raises(ParameterError, match="linear_solver"):
-        BorderedSolver(BandForms(P, mesh, gdot=0.1), NewtonOptions(linear_solver="cg"))
+        BorderedSolver(BandForms(P, mesh, gdot=0.1),
+                       NewtonOptions(rtol=1e-10, max_it=30, linear_solver="cg"))
     x = {}
     for name in ("lu", "krylov"):
         fm = BandForms(P, mesh, gdot=0.1)
-        solver = BorderedSolver(fm, NewtonOptions(linear_solver=name, max_it=1))
+        solver = BorderedSolver(fm, NewtonOptions(rtol=1e-10, max_it=1, linear_solver=name))
         _state(fm, P)
         solver.solve()                                  # one Newton step from the state
         x[name] = solver.x.array_r.copy()

@@ -38,7 +38,8 @@ def solve(h):
     chi0 = compat.expression(chi_ex, fm.V)
     compat.interpolate(fm.u_n, chi0)
     compat.values(fm.u)[:] = compat.values(fm.u_n) * 0.98   # start Newton off the answer
-    solver = BorderedSolver(fm, NewtonOptions(rtol=1e-11, atol=1e-12, max_it=50))
+    solver = BorderedSolver(fm, NewtonOptions(rtol=1e-11, atol=1e-12, max_it=50,
+                                                linear_solver="lu"))
     ok, its, reason = solver.solve()
     assert ok, reason
     e2 = compat.form((fm.u - chi_ex) ** 2 * compat.gauss_measure(mesh, 8))

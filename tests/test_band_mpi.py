@@ -15,14 +15,13 @@ SCRIPT = textwrap.dedent('''
     from mpi4py import MPI
     from fem_gouge import scenario
     from fem_gouge.band import BandProblem
-    from fem_gouge.runner import stepper_options
     from fem_gouge.stepping import AdaptiveStepper
 
     out = sys.argv[1]
     scn = scenario.load("disorder-limited").with_options(
         h_min=1e-2, h_max=5e-2, rtol=1e-4, end_strain=0.17)
     prob = BandProblem(scn, comm=MPI.COMM_WORLD)
-    stepper = AdaptiveStepper(prob, stepper_options(scn))
+    stepper = AdaptiveStepper(prob, scn.stepper_options())
     rows = [prob.series_row()]
     times = [0.0]
     def on_step(info):

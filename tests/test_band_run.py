@@ -11,7 +11,6 @@ from fem_gouge import scenario
 from fem_gouge.band import BandProblem
 from fem_gouge.band_outputs import SERIES_COLUMNS
 from fem_gouge.widths import level_set_width
-from fem_gouge.runner import stepper_options
 from fem_gouge.stepping import AdaptiveStepper
 
 
@@ -25,7 +24,7 @@ def coarse(**kw):
 def run_past_peak():
     scn = coarse(end_strain=0.2)
     prob = BandProblem(scn, comm=MPI.COMM_WORLD)
-    stepper = AdaptiveStepper(prob, stepper_options(scn))
+    stepper = AdaptiveStepper(prob, scn.stepper_options())
     rows = [prob.series_row()]
     stepper.run(scn.loading.end_strain / scn.loading.gdot,
                 on_step=lambda info: rows.append(prob.series_row()))
@@ -78,7 +77,7 @@ def test_level_set_width_interpolates():
 def test_xdmf_reads_back_with_meshio(tmp_path):
     scn = coarse(end_strain=0.01, h_min=5e-2, h_max=1e-1)
     prob = BandProblem(scn)
-    stepper = AdaptiveStepper(prob, stepper_options(scn))
+    stepper = AdaptiveStepper(prob, scn.stepper_options())
     path = tmp_path / "fields.xdmf"
     with prob.field_writer(path) as w:
         w.write(0.0)
@@ -104,7 +103,7 @@ def test_same_forms_and_solver_run_on_a_2d_layer():
     mesh = compat.rectangle_mesh(MPI.COMM_WORLD, 0.0, -1.0, 0.1, 1.0, 2, 40)
     scn = coarse(end_strain=0.165)
     prob = BandProblem(scn, mesh=mesh)
-    AdaptiveStepper(prob, stepper_options(scn)).run(scn.loading.end_strain / scn.loading.gdot)
+    AdaptiveStepper(prob, scn.stepper_options()).run(scn.loading.end_strain / scn.loading.gdot)
     row = prob.series_row()
     assert row["stress"] > scn.params.s0 and row["a_center"] < 0.5 * scn.params.a0
     # x-invariance on the nodes themselves (profile() samples only the mid-line x = W/2)
@@ -124,7 +123,7 @@ def test_batched_outputs_equal_per_step_outputs(run_past_peak):
     scn, prob, stepper, rows = run_past_peak
     fresh = BandProblem(scn, comm=MPI.COMM_WORLD)
     assert fresh.series_batch > 1
-    st = AdaptiveStepper(fresh, stepper_options(scn))
+    st = AdaptiveStepper(fresh, scn.stepper_options())
     st.run(scn.loading.end_strain / scn.loading.gdot)
     series = fresh.take_series()
     assert st.state.steps == stepper.state.steps == len(series["stress"])

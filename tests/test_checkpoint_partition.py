@@ -207,7 +207,6 @@ MISMATCH_SCRIPT = textwrap.dedent('''
     from fem_gouge import checkpoint, mesh as mesh_mod, scenario
     from fem_gouge.band import BandProblem
     from fem_gouge.params import ParameterError
-    from fem_gouge.runner import stepper_options
     from fem_gouge.stepping import AdaptiveStepper
 
     ckpt, out = sys.argv[1], sys.argv[2]
@@ -221,7 +220,7 @@ MISMATCH_SCRIPT = textwrap.dedent('''
     result = {}
     for name, (s, mesh) in problems.items():
         prob = BandProblem(s, comm=comm, mesh=mesh)
-        stepper = AdaptiveStepper(prob, stepper_options(s))
+        stepper = AdaptiveStepper(prob, s.stepper_options())
         u0 = prob.state().copy()
         try:
             checkpoint.restore(ckpt, comm, stepper, prob)
@@ -263,13 +262,13 @@ def test_checkpoint_of_other_options_or_mesh_is_refused_by_restore(tmp_path, kil
 @pytest.fixture(scope="module")
 def fresh():
     """A stepper and problem of CASE, as runner.resume builds them (rebuilt per use)."""
-    from fem_gouge.runner import build_problem, stepper_options
+    from fem_gouge.runner import build_problem
     from fem_gouge.stepping import AdaptiveStepper
 
     def make(ckpt):
         scn = scenario.from_options(json.loads((ckpt / "meta.json").read_text())["scenario"])
         problem = build_problem(scn)
-        return AdaptiveStepper(problem, stepper_options(scn)), problem
+        return AdaptiveStepper(problem, scn.stepper_options()), problem
     return make
 
 
@@ -327,26 +326,25 @@ def test_read_meta_without_checkpoint_is_file_not_found(tmp_path):
 
 
 def test_homogeneous_problem_resumes_through_the_same_functions(tmp_path):
-    """PointProblem (serial, comm None): save, restore into a fresh one, continue bitwise; a
+    """PointProblem (serial, parallel.SELF): save, restore into a fresh one, continue bitwise; a
     flipped byte is refused as on a band."""
     from fem_gouge.point import PointProblem
-    from fem_gouge.runner import stepper_options
     from fem_gouge.stepping import AdaptiveStepper
     scn = scenario.load("homogeneous-fast").with_options(end_strain=0.5)
     t_mid, t_end = 0.2 / scn.loading.gdot, 0.5 / scn.loading.gdot
 
     def fresh_run():
         problem = PointProblem(scn)
-        return AdaptiveStepper(problem, stepper_options(scn)), problem
+        return AdaptiveStepper(problem, scn.stepper_options()), problem
 
     stepper, problem = fresh_run()
     stepper.run(t_mid)
     meta = {"scenario": scenario.to_options(scn), "series_rows": stepper.state.steps + 1}
-    checkpoint.save(tmp_path / "ckpt", None, stepper, problem, meta)
+    checkpoint.save(tmp_path / "ckpt", problem.comm, stepper, problem, meta)
     stepper.run(t_end)
     resumed_stepper, resumed = fresh_run()
     assert checkpoint.read_meta(tmp_path / "ckpt")["series_rows"] == meta["series_rows"]
-    checkpoint.restore(tmp_path / "ckpt", None, resumed_stepper, resumed)
+    checkpoint.restore(tmp_path / "ckpt", resumed.comm, resumed_stepper, resumed)
     resumed_stepper.run(t_end)
     assert resumed_stepper.state.steps == stepper.state.steps
     assert np.array_equal(resumed.state(), problem.state())
@@ -355,4 +353,4 @@ def test_homogeneous_problem_resumes_through_the_same_functions(tmp_path):
     _flip_a_byte(tmp_path / "ckpt", None)
     other_stepper, other = fresh_run()
     with pytest.raises(ParameterError, match="is damaged"):
-        checkpoint.restore(tmp_path / "ckpt", None, other_stepper, other)
+        checkpoint.restore(tmp_path / "ckpt", other.comm, other_stepper, other)

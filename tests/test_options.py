@@ -221,7 +221,7 @@ VALUES = st.recursive(SCALARS, lambda inner: st.lists(inner, max_size=3) | st.di
 TABLES = st.dictionaries(st.sampled_from(NAMES) | st.text(max_size=6), VALUES, max_size=4)
 DOCS = st.fixed_dictionaries(
     {}, optional={"name": st.sampled_from(["ok", "a/b", "..", ""]) | VALUES,
-                  "kind": st.sampled_from(S.KINDS) | VALUES, "description": VALUES,
+                  "kind": st.sampled_from(tuple(S.KINDS)) | VALUES, "description": VALUES,
                   **{g: TABLES | VALUES for g in GROUPS}}) | st.dictionaries(
     st.text(max_size=8), VALUES, max_size=4)
 

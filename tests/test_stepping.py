@@ -1,19 +1,27 @@
 """The time stepper alone (fem_gouge.stepping) on a smooth ODE with a known solution,
 du/dt = -u^2, u(0) = 1, u = 1/(1 + t): global error against rtol, the order it reaches, the
 rescaling of the difference array, and the Newton convergence test."""
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from fem_gouge.stepping import (AdaptiveStepper, NewtonTest, StepperOptions, StepSizeError,
-                                change_D)
+from fem_gouge import parallel
+from fem_gouge.scenario import SolverOptions
+from fem_gouge.stepping import AdaptiveStepper, NewtonTest, StepSizeError, change_D
+
+
+def options(method, rtol, dt_initial=1e-4, **solver):
+    """The stepper's options as a scenario builds them (t in units of the strain: gdot = 1)."""
+    return SolverOptions(integrator=method, rtol=rtol, dt_initial_strain=dt_initial,
+                         dt_max_strain=1.0, **solver).stepper_options(1.0)
 
 
 class Riccati:
     """du/dt = -u^2 in the stepping protocol, Newton with the exact Jacobian."""
 
-    comm = None
+    comm = parallel.SELF
 
     def __init__(self):
         self.u = np.array([1.0])
@@ -51,7 +59,7 @@ class Riccati:
 
 def solve(method, rtol, t_end=20.0):
     prob = Riccati()
-    stepper = AdaptiveStepper(prob, StepperOptions(method=method, rtol=rtol, dt_initial=1e-4))
+    stepper = AdaptiveStepper(prob, options(method, rtol))
     orders = set()
     stepper.run(t_end, on_step=lambda info: orders.add(stepper.state.order))
     error = abs(prob.u[0] * (1.0 + t_end) - 1.0)
@@ -117,8 +125,8 @@ def test_newton_test_converges_diverges_and_gives_up_early():
 
 def test_step_floor_is_a_clear_error():
     prob = Riccati()
-    stepper = AdaptiveStepper(prob, StepperOptions(method="ndf", rtol=1e-30, dt_initial=1e-3,
-                                                   dt_min=1e-6))
+    opts = dataclasses.replace(options("ndf", 1e-6, dt_initial=1e-3, dt_min=1e-6), rtol=1e-30)
+    stepper = AdaptiveStepper(prob, opts)
     with pytest.raises(StepSizeError, match="dt_min"):
         stepper.run(1.0)
     assert math.isfinite(prob.u[0])
@@ -132,6 +140,7 @@ def test_newton_tolerance_per_method():
                                 ("ndf", 5, 0.1)):
         for rtol in (1e-2, 2e-4, 1e-6, 1e-15):
             expected = max(10 * eps / rtol, min(cap, factor * math.sqrt(rtol)))
-            assert StepperOptions(method=method, rtol=rtol).newton_tol == pytest.approx(expected)
-    assert StepperOptions(method="ndf", fixed=True).newton_tol == 1.0
+            opts = dataclasses.replace(options(method, 1e-6), rtol=rtol)
+            assert opts.newton_tol == pytest.approx(expected)
+    assert options("ndf", 1e-6, fixed_dt=True).newton_tol == 1.0
 

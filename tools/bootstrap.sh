@@ -3,8 +3,9 @@
 #  1. Debian packages: FEniCSx (dolfinx 0.5.2 on 12, 0.9 on 13) for /usr/bin/python3, gmsh, meshio,
 #     SciPy, matplotlib.  `bootstrap.sh --debs-only` stops after this step (tools/debian13.sh).
 #  2. A virtual environment .venv that sees those system packages.
-#  3. pip packages (pytest, tqdm, pyvista) with numpy pinned to Debian's version, because a
-#     numpy 2.x wheel breaks petsc4py ("numpy.dtype size changed").
+#  3. pip packages (pytest, tqdm, pyvista) with numpy pinned to Debian's version, because another
+#     numpy wheel breaks Debian's petsc4py (on bookworm's numpy 1.24, a 2.x wheel: "numpy.dtype
+#     size changed"); trixie's is 2.2.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -12,6 +13,13 @@ DEBS="python3-dolfinx python3-gmsh python3-meshio python3-h5py python3-scipy pyt
       python3-pip libgl1 libxrender1 libegl1 libegl-mesa0 libgl1-mesa-dri openmpi-bin"
 # (libegl1, libegl-mesa0, libgl1-mesa-dri: the vtk wheel renders off screen through EGL + Mesa's
 #  software rasteriser when there is no X display)
+# The same names on bookworm and trixie (checked with apt-cache in a trixie root, tools/debian13.sh);
+# a name that comes to differ is set in its release's branch.
+CODENAME=$( (. /etc/os-release && echo "${VERSION_CODENAME:-}") 2>/dev/null || true)
+case "$CODENAME" in
+    bookworm|trixie) ;;
+    *) echo "bootstrap: warning: '${CODENAME:-unknown}' is untested (Debian bookworm and trixie are)" >&2 ;;
+esac
 missing=""
 for pkg in $DEBS; do
     dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing="$missing $pkg"
