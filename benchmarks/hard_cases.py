@@ -1,6 +1,6 @@
 """Hard cases, slow versions (issue 4): both band scenarios on their default meshes to strain 0.5,
-every accepted step checked by fem_gouge.robustness.checked_run, and the mesh dependence at large
-D0.
+every accepted step checked by fem_gouge.verification.robustness.checked_run, and the mesh
+dependence at large D0.
 
     .venv/bin/python benchmarks/hard_cases.py            # ~10 min on 2 cores
     .venv/bin/python benchmarks/hard_cases.py --quick    # the mesh study only on two meshes
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from fem_gouge import output, scenario
-from fem_gouge.robustness import checked_run, hard_cases
+from fem_gouge.verification.robustness import checked_run, hard_cases
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from work_precision import RESULTS, machine, write_results  # noqa: E402

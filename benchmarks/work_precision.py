@@ -10,7 +10,8 @@ For the disorder-limited and the diffusion-limited band (with breakage, kappa0 =
   with the default integrator (variable-order NDF), and on the default mesh with the other
   integrators (variable-order BDF, BDF orders 1-2, backward Euler: OTHER_INTEGRATORS);
 * the scenarios' defaults as they stand in fem_gouge/scenarios/*.toml ("default" rows);
-* the FV reference (fem_gouge.reference, SciPy BDF) over its own ladder of n_cells and rtol;
+* the FV reference (fem_gouge.verification.reference, SciPy BDF) over its own ladder of n_cells
+  and rtol;
 * the "truth": the FV reference at TRUTH = (n_cells, rtol), whose own error is estimated from
   TRUTH_CHECK runs (coarser cells and looser rtol, Richardson extrapolation in n);
 * Richardson extrapolation of fem_gouge itself in time: fixed-step BDF2 at dt, dt/2, dt/4 on one
@@ -49,7 +50,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fem_gouge import output, reference, runner, scenario
+from fem_gouge import output, runner, scenario
+from fem_gouge.verification import reference
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results.json"

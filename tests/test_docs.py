@@ -54,7 +54,14 @@ def test_readme_numbers_are_what_the_code_gives():
 
 
 def test_layout_names_every_module():
-    """The README's Layout section is drawn from the tree: every module of the package is in it."""
+    """The README's Layout section is drawn from the tree: it names every module of the package,
+    one in a subpackage by its path in the package (verification/reference.py), and no module
+    that is not there (a moved or deleted one)."""
     layout = (ROOT / "README.md").read_text().split("## Layout")[1]
-    modules = sorted(p.name for p in (ROOT / "fem_gouge").glob("*.py") if p.name != "__init__.py")
-    assert [m for m in modules if m not in layout] == []
+    block = re.search(r"```\n(.*?)```", layout, flags=re.S).group(1)
+    named = set(re.findall(r"(?<![\w./])((?:\w+/)*\w+\.py)\b", block))
+    package = ROOT / "fem_gouge"
+    modules = {p.relative_to(package).as_posix() for p in package.rglob("*.py")
+               if p.name != "__init__.py"}
+    assert sorted(modules - named) == [], "modules missing from README's Layout"
+    assert sorted(named - modules) == [], "README's Layout names modules that do not exist"

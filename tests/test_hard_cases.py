@@ -1,7 +1,7 @@
 """Hard cases, fast versions (issue 4): extreme loading rates, initial disorder, perturbation
 sharpness, breakage, diffusion, very coarse meshes and a huge first step, each on a coarse mesh
 past the stress peak.  Every run must complete with chi > 0, 0 < a <= a0, a non-increasing at
-every node, finite fields and the first law closed (fem_gouge.robustness), or stop with a
+every node, finite fields and the first law closed (fem_gouge.verification.robustness), or stop with a
 runner.SolverError that says what failed and at which strain.  The slow versions (finer meshes,
 larger strains, both band scenarios) are in benchmarks/hard_cases.py."""
 import math
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fem_gouge import output, runner, scenario
-from fem_gouge.robustness import check_series, check_step, checked_run, hard_cases
+from fem_gouge.verification.robustness import check_series, check_step, checked_run, hard_cases
 
 COARSE = dict(end_strain=0.25, profiles=(), output_strains=(), plots=False, h_min=0.05,
               h_max=0.2, rtol=1e-4)

@@ -1,4 +1,4 @@
-"""The finite-volume reference solver (fem_gouge.reference): Jacobian, homogeneous limit,
+"""The finite-volume reference solver (fem_gouge.verification.reference): Jacobian, homogeneous limit,
 spatial convergence, symmetry, helpers.  Fast: the whole file runs in well under a minute."""
 import json
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fem_gouge import laws, scenario
-from fem_gouge import reference as R
+from fem_gouge.verification import reference as R
 
 
 def random_state(S: R.BandSystem, s_scaled: float, seed: int = 0) -> np.ndarray:

@@ -51,7 +51,8 @@ a_c converges at order 2.00 in n (rtol 1e-10); at rtol 1e-6 the time error domin
 paper's D0 = 1 (a ~ 1e-4 m, L = 1 m) the diffusion term changes the stress by ~1e-8 only:
 tests that need diffusion to matter raise D0 (e.g. 1e7).
 
-CLI: ``python -m fem_gouge.reference disorder-limited --n-cells 400 --out ref.json``.
+CLI: ``python -m fem_gouge.verification.reference disorder-limited --n-cells 400 --out
+ref.json``.
 """
 from __future__ import annotations
 
@@ -66,10 +67,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.integrate import solve_ivp
 
-from . import laws
-from . import scenario as scenario_mod
-from .params import ParameterError
-from .widths import level_set_width
+from .. import laws
+from .. import scenario as scenario_mod
+from ..params import ParameterError
+from ..widths import level_set_width
 
 COMPLEX_STEP = 1e-30   # relative complex step; exact to round-off for any small value
 
@@ -517,7 +518,7 @@ def convergence_table(scn, n_list=(200, 400, 800), rtols=(1e-6, 1e-8), at_strain
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m fem_gouge.reference",
+    ap = argparse.ArgumentParser(prog="python -m fem_gouge.verification.reference",
                                  description="FV method-of-lines reference solution (JSON series)")
     ap.add_argument("scenario", help="built-in scenario name or TOML path")
     ap.add_argument("--n-cells", type=int, default=400)

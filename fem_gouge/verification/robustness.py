@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import runner
-from .energy import ENERGY_COLUMNS
-from .problem import A_ROUNDOFF
+from .. import runner
+from ..energy import ENERGY_COLUMNS
+from ..problem import A_ROUNDOFF
 
 FIRST_LAW_TOL = 1e-9     # |W_pl - U_frac - W_comp - Q| / max(|W_pl|, 1 J/m^3)
 
