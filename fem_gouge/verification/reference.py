@@ -3,7 +3,8 @@
 A finite-volume method of lines on [-L, L] for eq:chidot2, eq:adot3 and eq:sdot2, integrated by
 SciPy's ``solve_ivp`` (BDF or Radau) at tight tolerances with an exact sparse Jacobian.  It shares
 nothing with the finite-element code except ``fem_gouge.laws`` (every constitutive law is
-evaluated there, never rewritten here) and the scenario/parameter objects.
+evaluated there, never rewritten here), the scenario/parameter objects and the complex steps
+of ``fem_gouge.numerics``.
 
 Discretisation
 --------------
@@ -69,10 +70,9 @@ from scipy.integrate import solve_ivp
 
 from .. import laws
 from .. import scenario as scenario_mod
+from ..numerics import COMPLEX_STEP, complex_step, complex_step_jacobian
 from ..params import ParameterError
 from ..widths import level_set_width
-
-COMPLEX_STEP = 1e-30   # relative complex step; exact to round-off for any small value
 
 
 # --- grid ----------------------------------------------------------------------------------------
@@ -201,17 +201,18 @@ class BandSystem:
         return np.concatenate(parts)
 
     def pointwise_derivatives(self, s, chi, a):
-        """d(gdot_pl, chi_source, a_rate)/d(s, chi, a) by complex step: dict of 3 x 3 arrays."""
-        out = {}
-        for name, (ds, dc, da) in (("s", (1, 0, 0)), ("chi", (0, 1, 0)), ("a", (0, 0, 1))):
-            hs = COMPLEX_STEP * max(abs(s), self.P.s0)
-            hc = COMPLEX_STEP * np.abs(chi)
-            ha = COMPLEX_STEP * np.abs(a)
-            h = hs if ds else (hc if dc else ha)
-            vals = self.pointwise(s + 1j * hs * ds, chi + 1j * hc * dc, a + 1j * ha * da)
-            out[name] = tuple(np.broadcast_to(np.imag(v) / h, chi.shape).astype(float)
-                              for v in vals)
-        return out
+        """d(gdot_pl, chi_source, a_rate)/d(s, chi, a) by complex steps (numerics.complex_step,
+        relative steps, s's at least COMPLEX_STEP s0): {"s"|"chi"|"a": 3 arrays of chi's shape}."""
+        laws_of = lambda s_, chi_, a_: np.stack([np.broadcast_to(v, np.shape(chi))
+                                                 for v in self.pointwise(s_, chi_, a_)])
+        # the arguments not stepped enter as complex too: the three steps evaluate each law in
+        # the same (complex) arithmetic, whose real part can differ from real arithmetic's in the
+        # last bit
+        sc, cc, ac = s + 0j, chi + 0j, a + 0j
+        steps = dict(s=(lambda x: laws_of(x, cc, ac), s, COMPLEX_STEP * max(abs(s), self.P.s0)),
+                     chi=(lambda x: laws_of(sc, x, ac), chi, COMPLEX_STEP * np.abs(chi)),
+                     a=(lambda x: laws_of(sc, cc, x), a, COMPLEX_STEP * np.abs(a)))
+        return {name: tuple(complex_step(f, x, h)) for name, (f, x, h) in steps.items()}
 
     def jacobian_physical(self, s, chi, a):
         """The Jacobian of (dchi/dt, da/dt, ds/dt) with respect to (chi, a, s), physical units,
@@ -463,17 +464,8 @@ def solve_homogeneous(scn, rtol: float = 1e-10, atol: float = 1e-12, method: str
         return np.array([laws.chi_source(P, s, chi, a), laws.a_rate(P, s, chi, a),
                          laws.s_rate(P, gdot, laws.gdot_pl(P, s, chi, a))]) / scale
 
-    def jac(t, u):
-        J = np.empty((3, 3))
-        for k in range(3):
-            h = COMPLEX_STEP * max(abs(u[k]), 1.0)
-            v = u.astype(complex)
-            v[k] += 1j * h
-            chi, a, s = v * scale
-            val = np.array([laws.chi_source(P, s, chi, a), laws.a_rate(P, s, chi, a),
-                            laws.s_rate(P, gdot, laws.gdot_pl(P, s, chi, a))]) / scale
-            J[:, k] = np.imag(val) / h
-        return J
+    def jac(t, u):   # steps relative to the scaled unknowns, at least COMPLEX_STEP
+        return complex_step_jacobian(lambda v: f(t, v), u, floor=1.0)
 
     u0 = np.array([chi0, 1.0, scn.loading.s_init / P.s0])
     t0 = time.perf_counter()
