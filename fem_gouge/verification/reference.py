@@ -3,8 +3,8 @@
 A finite-volume method of lines on [-L, L] for eq:chidot2, eq:adot3 and eq:sdot2, integrated by
 SciPy's ``solve_ivp`` (BDF or Radau) at tight tolerances with an exact sparse Jacobian.  It shares
 nothing with the finite-element code except ``fem_gouge.laws`` (every constitutive law is
-evaluated there, never rewritten here), the scenario/parameter objects and the complex steps
-of ``fem_gouge.numerics``.
+evaluated there, never rewritten here), the scenario/parameter objects (with eq:x_init,
+``InitialChi.profile``) and the complex steps of ``fem_gouge.numerics``.
 
 Discretisation
 --------------
@@ -154,8 +154,7 @@ class BandSystem:
         return np.concatenate(parts)
 
     def initial_state(self) -> np.ndarray:
-        ini, y = self.scn.initial, self.grid.centers
-        chi = ini.chibar + ini.chip / np.cosh(ini.k * y / self.grid.L)
+        chi = self.scn.initial.profile(self.grid.centers, self.grid.L)
         return self.pack(self.scn.loading.s_init, chi, np.full(self.n, self.P.a0))
 
     # face means of a^2 and their partial derivatives with respect to x = a_L^2 and y = a_R^2
