@@ -60,6 +60,11 @@ def test_checks_detect_violations():
     assert any("outside" in v for v in check_step(dict(good, a=2 * good["a"]), None, 1e-4, ""))
     assert any("non-finite" in v for v in check_step(dict(good, gdot_pl=np.full(3, np.nan)),
                                                     None, 1e-4, ""))
+    # where and how much: the y of the worst increase, and minima over the finite nodes only
+    assert check_step(grown, np.array([1e-4, 0.8e-4, 1e-4]), 1e-4, "at strain 0.1") == [
+        "a increased at strain 0.1 at y = 0 (by 1.25e-01 relative)"]
+    assert check_step(dict(good, chi=np.array([np.nan, -0.06, 0.06])), None, 1e-4, "") == [
+        "non-finite chi ", "chi <= 0  (min -0.06)"]
     series = dict(plastic_work=np.array([0.0, 10.0]), fracture_energy=np.array([0.0, 1.0]),
                   compaction_work=np.array([0.0, 2.0]), heat=np.array([0.0, 7.0]))
     assert check_series(series) == []

@@ -7,7 +7,9 @@ benchmarks/hard_cases.py).
 
 A run must either complete with, at every accepted step and every node,
     chi > 0,   0 < a <= a0,   a(t_{n+1}) <= a(t_n)  (eq:adot3: da/dt <= 0; to round-off),
-    finite fields and series, and the first law (eq:first_law) closed,
+    finite fields and series, and the first law (eq:first_law) closed
+(the node checks but a <= a0 are fem_gouge.problem.violations, the admissibility rule of the
+problems' trial states),
 or stop with runner.SolverError whose message says what failed and at which strain.  Any other
 exception propagates (a crash is a failure of the suite, not an outcome).
 """
@@ -21,7 +23,7 @@ import numpy as np
 
 from .. import runner
 from ..energy import ENERGY_COLUMNS
-from ..problem import A_ROUNDOFF
+from ..problem import A_ROUNDOFF, violations
 
 FIRST_LAW_TOL = 1e-9     # |W_pl - U_frac - W_comp - Q| / max(|W_pl|, 1 J/m^3)
 
@@ -42,20 +44,31 @@ class Outcome:
 
 
 def check_step(prof: dict, prev_a, a0: float, where: str) -> list:
-    """Invariant violations of one accepted state (profile arrays sorted by y)."""
+    """Invariant violations of one accepted state (profile arrays sorted by y), in words: the
+    admissibility rule every problem applies (problem.violations: finite, chi > 0, a > 0, a not
+    grown past prev_a by more than round-off), each judged at the nodes where its field is finite
+    and told with where, the extreme value and the y of the worst increase; and a <= a0 (to
+    round-off)."""
+    fields = {name: np.asarray(prof[name]) for name in ("chi", "a", "gdot_pl")}
+    chi, a = fields["chi"], fields["a"]
+    at = np.isfinite(a)
+    chi_f, a_f = chi[np.isfinite(chi)], a[at]
+    # a node whose previous a is not finite (reported then) has no increase to judge
+    old_f = None if prev_a is None else np.where(np.isfinite(prev_a), prev_a, np.inf)[at]
+    non_finite, chi_low, a_low, grew = violations(   # in the order of problem.VIOLATIONS
+        chi_f, a_f, old_f, finite=all(np.all(np.isfinite(v)) for v in fields.values()))
     out = []
-    chi, a = np.asarray(prof["chi"]), np.asarray(prof["a"])
-    for name in ("chi", "a", "gdot_pl"):
-        if not np.all(np.isfinite(prof[name])):
-            out.append(f"non-finite {name} {where}")
-    if np.any(chi <= 0):
-        out.append(f"chi <= 0 {where} (min {chi.min():.3g})")
-    if np.any(a <= 0) or np.any(a > a0 * (1 + A_ROUNDOFF)):
-        out.append(f"a outside (0, a0] {where} (range {a.min():.3g} .. {a.max():.3g})")
-    if prev_a is not None and np.any(a > prev_a * (1 + A_ROUNDOFF)):
-        i = int(np.argmax(a / prev_a))
-        out.append(f"a increased {where} at y = {prof['y'][i]:.4g} "
-                   f"(by {a[i] / prev_a[i] - 1:.2e} relative)")
+    if non_finite:
+        out += [f"non-finite {name} {where}" for name, v in fields.items()
+                if not np.all(np.isfinite(v))]
+    if chi_low:
+        out.append(f"chi <= 0 {where} (min {chi_f.min():.3g})")
+    if a_low or np.any(a_f > a0 * (1 + A_ROUNDOFF)):
+        out.append(f"a outside (0, a0] {where} (range {a_f.min():.3g} .. {a_f.max():.3g})")
+    if grew:
+        i = int(np.argmax(a_f / old_f))
+        out.append(f"a increased {where} at y = {np.asarray(prof['y'])[at][i]:.4g} "
+                   f"(by {a_f[i] / old_f[i] - 1:.2e} relative)")
     return out
 
 
