@@ -61,13 +61,15 @@ def test_wheel_installs_and_runs_every_builtin_scenario_outside_the_repo(tmp_pat
              cwd=tmp_path)
     _run(probe, cwd=work)
 
-    # the package, its mesh sources and its scenarios are the installed ones, not the checkout's
+    # the package, its mesh sources, its scenarios and its subpackage of verification tools are
+    # the installed ones, not the checkout's
     where = _run([python, "-c", "import sysconfig, fem_gouge, fem_gouge.mesh as m, "
-                  "fem_gouge.scenario as s; print(fem_gouge.__file__); print(m.MESH_DIR); "
-                  "print(s.builtin_dir()); print(sysconfig.get_paths()['purelib'])"],
+                  "fem_gouge.scenario as s, fem_gouge.verification.reference as r; "
+                  "print(fem_gouge.__file__); print(m.MESH_DIR); print(s.builtin_dir()); "
+                  "print(r.__file__); print(sysconfig.get_paths()['purelib'])"],
                  cwd=work).splitlines()
-    package, mesh_dir, scenario_dir, site_packages = where
-    for path in (package, mesh_dir, scenario_dir):
+    package, mesh_dir, scenario_dir, verification, site_packages = where
+    for path in (package, mesh_dir, scenario_dir, verification):
         assert not _outside(path, site_packages) and _outside(path, ROOT), where
 
     listing = [line.split() for line in _run([fem_gouge, "list"], cwd=work).splitlines()
