@@ -1,7 +1,7 @@
 """Hard cases, fast versions (issue 4): extreme loading rates, initial disorder, perturbation
 sharpness, breakage, diffusion, very coarse meshes and a huge first step, each on a coarse mesh
 past the stress peak.  Every run must complete with chi > 0, 0 < a <= a0, a non-increasing at
-every node, finite fields and the first law closed (fem_gouge.robustness), or stop with a
+every node, finite fields and the first law closed (fem_gouge.verification.robustness), or stop with a
 runner.SolverError that says what failed and at which strain.  The slow versions (finer meshes,
 larger strains, both band scenarios) are in benchmarks/hard_cases.py."""
 import math
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fem_gouge import output, runner, scenario
-from fem_gouge.robustness import check_series, check_step, checked_run, hard_cases
+from fem_gouge.verification.robustness import check_series, check_step, checked_run, hard_cases
 
 COARSE = dict(end_strain=0.25, profiles=(), output_strains=(), plots=False, h_min=0.05,
               h_max=0.2, rtol=1e-4)
@@ -60,6 +60,11 @@ def test_checks_detect_violations():
     assert any("outside" in v for v in check_step(dict(good, a=2 * good["a"]), None, 1e-4, ""))
     assert any("non-finite" in v for v in check_step(dict(good, gdot_pl=np.full(3, np.nan)),
                                                     None, 1e-4, ""))
+    # where and how much: the y of the worst increase, and minima over the finite nodes only
+    assert check_step(grown, np.array([1e-4, 0.8e-4, 1e-4]), 1e-4, "at strain 0.1") == [
+        "a increased at strain 0.1 at y = 0 (by 1.25e-01 relative)"]
+    assert check_step(dict(good, chi=np.array([np.nan, -0.06, 0.06])), None, 1e-4, "") == [
+        "non-finite chi ", "chi <= 0  (min -0.06)"]
     series = dict(plastic_work=np.array([0.0, 10.0]), fracture_energy=np.array([0.0, 1.0]),
                   compaction_work=np.array([0.0, 2.0]), heat=np.array([0.0, 7.0]))
     assert check_series(series) == []
