@@ -34,21 +34,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import ufl
 from mpi4py import MPI
 
 from . import compat, laws
 from .mesh import y_axis
+from .numerics import complex_step
 from .params import Params, ParameterError
 
 DIFFUSION_DEGREE = 2
-
-
-def initial_chi(chibar: float, chip: float, k: float, L: float, y, modulation=1.0):
-    """Initial compactivity chi(y, 0) = chibar + chip sech(k y / L) (eq:x_init); on a 2-D layer
-    the sech term times modulation = 1 + amplitude p(x) (fem_gouge.layer)."""
-    return chibar + chip * modulation / np.cosh(k * np.asarray(y) / L)
 
 
 def chi_rate_strong(P: Params, s, chi, a):
@@ -171,4 +165,4 @@ class BandForms:
     def ds_rate_dmean(self, mean_gdot_pl: float) -> float:
         """d s_rate / d <gdot_pl> by a complex step (exact for the affine eq:sdot2)."""
         h = 1e-20 * max(1.0, abs(mean_gdot_pl))
-        return float(np.imag(laws.s_rate(self.P, self.gdot, mean_gdot_pl + 1j * h)) / h)
+        return float(complex_step(lambda g: laws.s_rate(self.P, self.gdot, g), mean_gdot_pl, h))

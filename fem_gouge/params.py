@@ -44,7 +44,7 @@ _DEFAULT_BOUNDS = {"positive": "(0, inf)", "nonnegative": "[0, inf)"}
 MAX_LIST = 1000          # values in a list option (profiles, output_strains)
 
 
-def _p(default, symbol, unit, eq, doc, check="positive", choices=None, bounds=None, why="",
+def option(default, symbol, unit, eq, doc, check="positive", choices=None, bounds=None, why="",
        why_lo="", suffix=None):
     """A documented field.
 
@@ -77,59 +77,59 @@ CHI_WHY = ("chi is in units of eps_Z a^3 (eq:Lambda_eq: the STZ density 2 exp(-1
 class Params:
     """Material constants and model options (Sec. IV-IX of Lieou, Elbanna & Carlson)."""
 
-    p: float = _p(25e6, "p", "Pa", "tau(a), eq:chidot2", "confining pressure",
+    p: float = option(25e6, "p", "Pa", "tau(a), eq:chidot2", "confining pressure",
                   bounds=f"(0, {STRESS_MAX}]", why="a pressure above 10 GPa is no fault gouge")
-    s0: float = _p(15e6, "s_0", "Pa", "eq:Gamma, eq:m_eq", "minimum flow stress",
+    s0: float = option(15e6, "s_0", "Pa", "eq:Gamma, eq:m_eq", "minimum flow stress",
                    bounds=f"(0, {STRESS_MAX}]", why="a stress above 10 GPa is no fault gouge")
-    E: float = _p(70e9, "E", "Pa", "p_th(a)", "Young modulus of a grain",
+    E: float = option(70e9, "E", "Pa", "p_th(a)", "Young modulus of a grain",
                   bounds=f"(0, {MODULUS_MAX}]", why="no solid is ten times stiffer than diamond")
-    G: float = _p(110e6, "G", "Pa", "eq:sdot", "aggregate shear modulus",
+    G: float = option(110e6, "G", "Pa", "eq:sdot", "aggregate shear modulus",
                   bounds=f"(0, {MODULUS_MAX}]", why="no solid is ten times stiffer than diamond")
-    gamma_G: float = _p(1.0, "gamma_G", "J/m^2", "eq:adot1, eq:U_G", "surface energy per unit area",
+    gamma_G: float = option(1.0, "gamma_G", "J/m^2", "eq:adot1, eq:U_G", "surface energy per unit area",
                         bounds="(0, 1e4]",
                         why="surface energies of solids are 0.1-10 J/m^2, rock fracture energies "
                             "at most ~1e3 J/m^2")
-    rho_G: float = _p(1600.0, "rho_G", "kg/m^3", "tau(a)", "material density of a grain",
+    rho_G: float = option(1600.0, "rho_G", "kg/m^3", "tau(a)", "material density of a grain",
                       bounds="(0, 1e5]", why="the densest solid (osmium) has 2.3e4 kg/m^3")
-    kappa0: float = _p(0.1, "kappa_0", "1", "kappa(a)", "intrinsic breakage rate (0: no breakage)",
+    kappa0: float = option(0.1, "kappa_0", "1", "kappa(a)", "intrinsic breakage rate (0: no breakage)",
                        bounds="[0, 1]",
                        why="kappa = kappa0 exp(-p_th/p) is the fraction of the plastic work that "
                            "breaks grains; the chi equation has the factor 1 - kappa",
                        why_lo="a negative breakage rate would grow the grains")
-    R0: float = _p(0.01, "R_0", "1", "C(s) = R_0, Sec. VIII", "STZ transition rate factor")
-    c0: float = _p(0.01, "c_0", "1", "eq:chidot", "effective volume expansion coefficient")
-    chi_hat0: float = _p(0.12, "chi_hat_0", "1", "eq:chidot, eq:vft", "steady-state compactivity",
+    R0: float = option(0.01, "R_0", "1", "C(s) = R_0, Sec. VIII", "STZ transition rate factor")
+    c0: float = option(0.01, "c_0", "1", "eq:chidot", "effective volume expansion coefficient")
+    chi_hat0: float = option(0.12, "chi_hat_0", "1", "eq:chidot, eq:vft", "steady-state compactivity",
                          bounds="(0, 1)", why=CHI_WHY)
-    eps0: float = _p(1.5, "epsilon_0", "1", "eq:D_pl", "plastic core volume per STZ / grain volume")
-    eps_Z: float = _p(0.5, "epsilon_Z", "1", "eq:Lambda_eq", "excess volume per STZ / grain volume",
+    eps0: float = option(1.5, "epsilon_0", "1", "eq:D_pl", "plastic core volume per STZ / grain volume")
+    eps_Z: float = option(0.5, "epsilon_Z", "1", "eq:Lambda_eq", "excess volume per STZ / grain volume",
                       bounds="(0, 1)", why="the excess free volume of an STZ is a fraction of a "
                                            "grain's volume")
-    D0: float = _p(1.0, "D_0", "1", "eq:chidot2", "compactivity diffusion number (0: none)",
+    D0: float = option(1.0, "D_0", "1", "eq:chidot2", "compactivity diffusion number (0: none)",
                    check="nonnegative")
-    a0: float = _p(1e-4, "a_0", "m", "eq:x_init", "initial grain size", bounds="(0, 0.1]",
+    a0: float = option(1e-4, "a_0", "m", "eq:x_init", "initial grain size", bounds="(0, 0.1]",
                    why="grains over 10 cm are boulders, not a gouge a continuum theory describes")
-    rho: float = _p(0.0, "rho", "1", "eq:m_eq", "thermal noise strength (needs T_law='tanh')",
+    rho: float = option(0.0, "rho", "1", "eq:m_eq", "thermal noise strength (needs T_law='tanh')",
                     check="nonnegative")
-    T_law: str = _p("unity", "T(s)", "-", "eq:Ts",
+    T_law: str = option("unity", "T(s)", "-", "eq:Ts",
                     "'unity': T = 1 (the paper's choice); 'tanh': T = tanh(A eps0 s/(p eps_Z chi))",
                     check="choice", choices=("unity", "tanh"))
-    breakage_exponent: str = _p("p_th", "-", "-", "eq:chidot2",
+    breakage_exponent: str = option("p_th", "-", "-", "eq:chidot2",
                                 "breakage factor in the chi equation: 'p_th' = exp(-p_th/p) as in "
                                 "eq:chidot and eq:adot3; 'printed' = exp(-gamma_G/(p a)) as printed "
                                 "in eq:chidot2", check="choice", choices=("p_th", "printed"))
-    chi_hat_law: str = _p("constant", "chi_hat(q)", "-", "eq:vft",
+    chi_hat_law: str = option("constant", "chi_hat(q)", "-", "eq:vft",
                           "'constant': chi_hat = chi_hat0 (rate-strengthening, the paper's); "
                           "'vft': invert eq:vft with the vft_* constants", check="choice",
                           choices=("constant", "vft"))
-    vft_q0: float = _p(math.nan, "q_0", "1", "eq:vft", "VFT rate prefactor (no paper value; "
+    vft_q0: float = option(math.nan, "q_0", "1", "eq:vft", "VFT rate prefactor (no paper value; "
                        "nan: not set)", check="vft", bounds="(0, inf)")
-    vft_A: float = _p(math.nan, "A", "1", "eq:vft", "VFT activation constant (no paper value; "
+    vft_A: float = option(math.nan, "A", "1", "eq:vft", "VFT activation constant (no paper value; "
                       "nan: not set)", check="vft", bounds="(0, inf)")
-    vft_chi_hat1: float = _p(math.nan, "chi_hat_1", "1", "eq:vft", "alpha_eff amplitude (nan: "
+    vft_chi_hat1: float = option(math.nan, "chi_hat_1", "1", "eq:vft", "alpha_eff amplitude (nan: "
                              "not set)", check="vft", bounds="[0, inf)")
-    vft_b: float = _p(math.nan, "b", "1", "eq:vft", "alpha_eff decay constant (nan: not set)",
+    vft_b: float = option(math.nan, "b", "1", "eq:vft", "alpha_eff decay constant (nan: not set)",
                       check="vft", bounds="[0, inf)")
-    vft_chi_hatA: float = _p(math.nan, "chi_hat_A", "1", "eq:vft", "alpha_eff decay scale (nan: "
+    vft_chi_hatA: float = option(math.nan, "chi_hat_A", "1", "eq:vft", "alpha_eff decay scale (nan: "
                              "not set)", check="vft", bounds="(0, 1)", why=CHI_WHY)
 
     def __post_init__(self):

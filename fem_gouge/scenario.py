@@ -28,8 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import (MAX_LIST, Params, ParameterError, _p, check_value, field_kind,
-                     validate_fields)
+from .params import MAX_LIST, Params, ParameterError, field_kind, option, validate_fields
 from .stepping import METHODS, StepperOptions
 
 KINDS = {"homogeneous": 0, "band": 1, "layer": 2}   # kind -> spatial dimension of its problem
@@ -48,12 +47,12 @@ MIN_LANDING = 1e-9        # relative to the time: a shorter landing step is roun
 
 @dataclass(frozen=True)
 class Loading:
-    gdot: float = _p(0.1, "gdot", "1/s", "eq:sdot", "imposed total strain rate", bounds="(0, 1e6]",
+    gdot: float = option(0.1, "gdot", "1/s", "eq:sdot", "imposed total strain rate", bounds="(0, 1e6]",
                      why="quasi-static: above 1e6 /s the inertial number tau(a0) gdot of any gouge "
                          "(tau(a0) = 8e-7 s here) approaches 1")
-    s_init: float = _p(0.01, "s(0)", "Pa", "Sec. VIII", "initial shear stress", bounds="[0, 1e10]",
+    s_init: float = option(0.01, "s(0)", "Pa", "Sec. VIII", "initial shear stress", bounds="[0, 1e10]",
                        why="a stress above 10 GPa is no fault gouge")
-    end_strain: float = _p(1.0, "gamma_end", "1", "-", "total strain gdot t at which the run stops",
+    end_strain: float = option(1.0, "gamma_end", "1", "-", "total strain gdot t at which the run stops",
                            bounds=f"(0, {STRAIN_MAX}]", why=STRAIN_WHY)
 
     def __post_init__(self):
@@ -62,25 +61,25 @@ class Loading:
 
 @dataclass(frozen=True)
 class InitialChi:
-    chibar: float = _p(0.055, "chi_bar", "1", "eq:x_init", "background initial compactivity",
+    chibar: float = option(0.055, "chi_bar", "1", "eq:x_init", "background initial compactivity",
                        bounds="(0, 1)", why="chi is in units of eps_Z a^3; the STZ theory needs "
                                            "chi < 1 (and chibar + chip < chi_hat0)")
-    chip: float = _p(0.0, "chi_p", "1", "eq:x_init", "amplitude of the sech perturbation",
+    chip: float = option(0.0, "chi_p", "1", "eq:x_init", "amplitude of the sech perturbation",
                      bounds="[0, 1)", why="chibar + chip must stay below chi_hat0 < 1")
-    k: float = _p(10.0, "k", "1", "eq:x_init", "perturbation sharpness: width L/k",
+    k: float = option(10.0, "k", "1", "eq:x_init", "perturbation sharpness: width L/k",
                   bounds="(0, 700]", why="sech(k y / L) = 1/cosh overflows at the edges |y| = L "
                                         "for k > 710")
-    perturbation: str = _p("none", "-", "-", "eq:x_init", "2-D layer: the sech term times "
+    perturbation: str = option("none", "-", "-", "eq:x_init", "2-D layer: the sech term times "
                            "1 + amplitude p(x), p a 'cosine' mode or a 'random' field (unit "
                            "variance)",
                            check="choice", choices=("none", "cosine", "random"))
-    amplitude: float = _p(0.0, "epsilon", "1", "eq:x_init", "relative amplitude of p(x) (refused "
+    amplitude: float = option(0.0, "epsilon", "1", "eq:x_init", "relative amplitude of p(x) (refused "
                           "where 1 + amplitude p(x) < 0 on the mesh)", check="nonnegative")
-    wavenumber: float = _p(6.283185307179586, "k_x", "rad/m", "-",
+    wavenumber: float = option(6.283185307179586, "k_x", "rad/m", "-",
                            "cosine perturbation: p(x) = cos(k_x (x - W/2))")
-    seed: int = _p(0, "-", "-", "-", "random perturbation: seed of its Fourier coefficients",
+    seed: int = option(0, "-", "-", "-", "random perturbation: seed of its Fourier coefficients",
                    bounds=f"[0, {2**63 - 1}]", why="a seed is a 64-bit integer (TOML's range)")
-    correlation_length: float = _p(0.1, "ell", "m", "-", "random perturbation: correlation "
+    correlation_length: float = option(0.1, "ell", "m", "-", "random perturbation: correlation "
                                    "length of its Gaussian covariance exp(-dx^2/ell^2) (at most "
                                    "10 W; refused if it needs more than 1e5 Fourier modes on W)")
 
@@ -95,25 +94,25 @@ class InitialChi:
 
 @dataclass(frozen=True)
 class MeshOptions:
-    L: float = _p(1.0, "L", "m", "eq:sdot2", "half-width of the layer: y in [-L, L]",
+    L: float = option(1.0, "L", "m", "eq:sdot2", "half-width of the layer: y in [-L, L]",
                   bounds=f"(0, {LENGTH_MAX}]", why=LENGTH_WHY)
-    h_min: float = _p(2e-3, "h_min", "m", "-", "finest cell size, in the fine zone around y = 0 "
+    h_min: float = option(2e-3, "h_min", "m", "-", "finest cell size, in the fine zone around y = 0 "
                       "(h_min <= h_max <= L)", bounds=f"(0, {LENGTH_MAX}]",
                       why="a cell is at most L")
-    h_max: float = _p(2e-2, "h_max", "m", "-", "coarsest cell size, far from the band",
+    h_max: float = option(2e-2, "h_max", "m", "-", "coarsest cell size, far from the band",
                       bounds=f"(0, {LENGTH_MAX}]", why="a cell is at most L")
-    fine_width: float = _p(0.3, "fine_width", "m", "-",
+    fine_width: float = option(0.3, "fine_width", "m", "-",
                            "half-width of the zone |y| < fine_width meshed at h_min (< L)",
                            bounds=f"(0, {LENGTH_MAX})", why="the fine zone lies inside the layer")
-    W: float = _p(0.5, "W", "m", "-", "2-D layer: length along the slip direction, x in [0, W]",
+    W: float = option(0.5, "W", "m", "-", "2-D layer: length along the slip direction, x in [0, W]",
                   bounds=f"(0, {LENGTH_MAX}]", why="a layer longer than 10 km is a fault, not a "
                                                    "sample")
-    nx: int = _p(0, "n_x", "-", "-", "2-D layer: cells along x of a structured (extruded) mesh; "
+    nx: int = option(0, "n_x", "-", "-", "2-D layer: cells along x of a structured (extruded) mesh; "
                  "0: unstructured isotropic cells", bounds="[0, 1e5]",
                  why="2-D meshes are refused above 2e7 cells")
-    cell_type: str = _p("triangle", "-", "-", "-", "2-D layer: 'triangle' or 'quadrilateral'",
+    cell_type: str = option("triangle", "-", "-", "-", "2-D layer: 'triangle' or 'quadrilateral'",
                         check="choice", choices=("triangle", "quadrilateral"))
-    msh_file: str | None = _p(None, "-", "-", "-", "a user's gmsh .msh file instead of the built-in "
+    msh_file: str | None = option(None, "-", "-", "-", "a user's gmsh .msh file instead of the built-in "
                               "mesh (empty: none); 1-D for kind 'band', 2-D for 'layer'",
                               check="any", suffix=".msh")
 
@@ -133,31 +132,31 @@ class MeshOptions:
 
 @dataclass(frozen=True)
 class SolverOptions:
-    integrator: str = _p("ndf", "-", "-", "-", "'ndf' (variable-order NDF, orders 1-5), 'bdf' "
+    integrator: str = option("ndf", "-", "-", "-", "'ndf' (variable-order NDF, orders 1-5), 'bdf' "
                          "(variable-order BDF, 1-5), 'bdf2' (BDF, 1-2) or 'euler' (backward "
                          "Euler)", check="choice", choices=tuple(METHODS))
-    rtol: float = _p(1e-6, "-", "1", "-", "relative local error per time step (chi: error in 1/chi)",
+    rtol: float = option(1e-6, "-", "1", "-", "relative local error per time step (chi: error in 1/chi)",
                      bounds="[1e-12, 0.1]",
                      why="above 10 % per step the error control controls nothing",
                      why_lo="below 1e-12 the error estimate is round-off and the steps shrink to "
                             "dt_min")
-    dt_initial_strain: float = _p(1e-4, "-", "1", "-", "first step, as strain gdot dt (the first "
+    dt_initial_strain: float = option(1e-4, "-", "1", "-", "first step, as strain gdot dt (the first "
                                   "step is the smaller of it and dt_max_strain)",
                                   bounds="(0, 1]", why=STRAIN_STEP_WHY)
-    dt_max_strain: float = _p(5e-3, "-", "1", "-", "largest step, as strain gdot dt",
+    dt_max_strain: float = option(5e-3, "-", "1", "-", "largest step, as strain gdot dt",
                               bounds="(0, 1]", why=STRAIN_STEP_WHY)
-    dt_min: float = _p(1e-12, "-", "s", "-", "step floor: below it the run stops with an error")
-    fixed_dt: bool = _p(False, "-", "-", "-", "constant dt = min(dt_initial_strain, dt_max_strain)"
+    dt_min: float = option(1e-12, "-", "s", "-", "step floor: below it the run stops with an error")
+    fixed_dt: bool = option(False, "-", "-", "-", "constant dt = min(dt_initial_strain, dt_max_strain)"
                         "/gdot, no error control",
                         check="any")
-    newton_rtol: float = _p(1e-10, "-", "1", "-", "fixed_dt: Newton's relative accuracy (adaptive "
+    newton_rtol: float = option(1e-10, "-", "1", "-", "fixed_dt: Newton's relative accuracy (adaptive "
                             "steps: a fraction of rtol)", bounds="(0, 1e-2]",
                             why="a looser Newton leaves errors larger than any fixed step's")
-    newton_max_it: int = _p(30, "-", "-", "-", "Newton iteration limit of a full Newton solve "
+    newton_max_it: int = option(30, "-", "-", "-", "Newton iteration limit of a full Newton solve "
                             "(fixed_dt, and the last resort of an adaptive step, whose simplified "
                             "Newton gets 4)", bounds="[1, 1000]",
                             why="a Newton iteration that has not converged in 1000 steps will not")
-    linear_solver: str = _p("lu", "-", "-", "-", "'lu' (MUMPS) or 'krylov'", check="choice",
+    linear_solver: str = option("lu", "-", "-", "-", "'lu' (MUMPS) or 'krylov'", check="choice",
                             choices=("lu", "krylov"))
 
     def __post_init__(self):
@@ -180,17 +179,17 @@ class SolverOptions:
 
 @dataclass(frozen=True)
 class OutputOptions:
-    output_every: int = _p(10, "-", "-", "-", "write fields every N accepted steps (0: only at "
+    output_every: int = option(10, "-", "-", "-", "write fields every N accepted steps (0: only at "
                            "output_strains)", bounds=f"[0, {COUNT_MAX}]",
                            why="no run takes 1e9 steps")
-    output_strains: tuple = _p((), "-", "1", "-", "also write fields at these strains (a list, "
+    output_strains: tuple = option((), "-", "1", "-", "also write fields at these strains (a list, "
                                "sorted and without repeats)",
                                bounds=f"(0, {STRAIN_MAX}]", why=STRAIN_WHY)
-    profiles: tuple = _p((), "-", "1", "-", "write profiles/strain_<value>.csv at these strains "
+    profiles: tuple = option((), "-", "1", "-", "write profiles/strain_<value>.csv at these strains "
                          "(those past end_strain are skipped)",
                          bounds=f"(0, {STRAIN_MAX}]", why=STRAIN_WHY)
-    plots: bool = _p(True, "-", "-", "-", "write PNG plots at the end of the run", check="any")
-    checkpoint_every: int = _p(0, "-", "-", "-", "write a checkpoint every N accepted steps (0: "
+    plots: bool = option(True, "-", "-", "-", "write PNG plots at the end of the run", check="any")
+    checkpoint_every: int = option(0, "-", "-", "-", "write a checkpoint every N accepted steps (0: "
                                "only when interrupted)", bounds=f"[0, {COUNT_MAX}]",
                                why="no run takes 1e9 steps")
 
