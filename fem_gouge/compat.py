@@ -1,8 +1,11 @@
 """Every dolfinx-version-specific call of fem_gouge, and nothing else (written for dolfinx 0.5.2).
 
 Moving to a newer dolfinx should be a change to this file only: the rest of the package calls
-these thin wrappers and never `dolfinx.fem.FunctionSpace`, `u.vector`, `gmshio` & co. directly.
-Known renames in later versions are noted next to each wrapper.
+these thin wrappers and never `dolfinx.fem.FunctionSpace`, `u.vector`, `gmshio` & co. directly
+(the XDMF index fix of fem_gouge.output takes its topology names from here too).  What is the
+same in every supported version is used directly elsewhere: UFL's form language (forms.py,
+laws.py) and petsc4py's Vec, Mat (CSR access of the bordered matrix), SNES, KSP and PC calls
+(solver.py).  Known renames in later versions are noted next to each wrapper.
 """
 from __future__ import annotations
 
