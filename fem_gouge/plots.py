@@ -1,16 +1,28 @@
-"""PNG figures of a run, in the layout of the paper's Figs. 2-10 (matplotlib, off screen)."""
+"""PNG figures of a run, in the layout of the paper's Figs. 2-10 (matplotlib, off screen).
+
+The figures are drawn with matplotlib's object API (matplotlib.figure.Figure on a
+FigureCanvasAgg): no pyplot and so no backend selection or global figure registry, fixed margins
+instead of tight_layout (which draws every figure twice), legends at fixed places instead of
+loc="best" (which searches every data point), and matplotlib is imported only when a figure is
+drawn, so importing this module (read_profiles, the sweep's workers) costs nothing.
+benchmarks/startup.py measures what the figures add to a run.
+
+The drawing functions (stress_strain, energy_partition, grain_size, profile_panels) take any
+matplotlib Axes, also pyplot's (demos/homogeneous.py).
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
 MPA = 1e-6
+DPI = 120
+# zlib level of the PNGs: level 1 writes these line plots ~5x faster than the default 6, for
+# files ~1.3x larger (~40-100 kB)
+PNG_COMPRESSION = 1
+# margins (fractions of the figure) that fit the tick labels and axis labels of these figures
+MARGINS = dict(left=0.12, right=0.97, bottom=0.12, top=0.91, wspace=0.3, hspace=0.35)
 
 
 def _per_strain(series, column):
@@ -22,41 +34,42 @@ def _per_strain(series, column):
     return 0.5 * (g[1:] + g[:-1])[ok], (np.diff(e)[ok] / dg[ok])
 
 
-def stress_strain(ax, curves: dict):
+def stress_strain(ax, curves: dict, loc="best"):
     """Fig. 2: stress against strain, one curve per label."""
     for label, series in curves.items():
         ax.plot(series["strain"], np.asarray(series["stress"]) * MPA, label=label)
-    ax.set_xlabel("shear strain $\\gamma = \\dot\\gamma t$")
-    ax.set_ylabel("shear stress $s$ (MPa)")
-    ax.legend()
+    ax.set_xlabel("shear strain γ = γ̇t")
+    ax.set_ylabel("shear stress s (MPa)")
+    ax.legend(loc=loc)
 
 
-def energy_partition(ax, series):
+def energy_partition(ax, series, loc="best"):
     """Fig. 3: stress, and plastic work, compaction and fracture per unit strain."""
     g, plastic = _per_strain(series, "plastic_work")
     _, compaction = _per_strain(series, "compaction_work")
     _, fracture = _per_strain(series, "fracture_energy")
-    ax.plot(series["strain"], np.asarray(series["stress"]) * MPA, "r-", label="$s$")
-    ax.plot(g, plastic * MPA, "m-", lw=1, label="$s\\dot\\gamma^{pl}/\\dot\\gamma$")
-    ax.plot(g, compaction * MPA, "b--", label="$p\\dot V/(V_0\\dot\\gamma)$")
+    ax.plot(series["strain"], np.asarray(series["stress"]) * MPA, "r-", label="s")
+    ax.plot(g, plastic * MPA, "m-", lw=1, label="s·γ̇ᵖˡ/γ̇")
+    ax.plot(g, compaction * MPA, "b--", label="p·V̇/(V₀·γ̇)")
     ax.plot(g, (compaction + fracture) * MPA, "-.", color="orange",
-            label="$(p\\dot V + \\dot U_G)/(V_0\\dot\\gamma)$")
+            label="(p·V̇ + U̇ɢ)/(V₀·γ̇)")
     ax.fill_between(g, compaction * MPA, (compaction + fracture) * MPA, color="orange", alpha=0.3,
                     label="fracture energy")
     ax.fill_between(g, (compaction + fracture) * MPA, plastic * MPA, color="cyan", alpha=0.3,
                     label="heat")
     ax.set_xlabel("shear strain")
     ax.set_ylabel("MPa (energy per unit volume per unit strain)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc=loc)
 
 
-def grain_size(ax, curves: dict, column="a"):
+def grain_size(ax, curves: dict, column="a", loc="best"):
     """Fig. 4: grain size against strain."""
     for label, series in curves.items():
-        ax.semilogy(series["strain"], np.asarray(series[column]) * 1e6, label=label)
+        ax.plot(series["strain"], np.asarray(series[column]) * 1e6, label=label)
+    log_y(ax)
     ax.set_xlabel("shear strain")
-    ax.set_ylabel("grain size $a$ ($\\mu$m)")
-    ax.legend()
+    ax.set_ylabel("grain size a (μm)")
+    ax.legend(loc=loc)
 
 
 def read_profiles(directory: Path) -> dict:
@@ -67,25 +80,26 @@ def read_profiles(directory: Path) -> dict:
     return dict(sorted(profiles.items()))
 
 
-def profile_panels(axes, profiles: dict, title=""):
+def profile_panels(axes, profiles: dict, title="", loc="best"):
     """Figs. 5-10: gdot_pl, a and chi across the layer at several strains."""
     for strain, p in profiles.items():
-        axes[0].plot(p["y"], p["gdot_pl"], label=f"$\\gamma$ = {strain:g}")
-        axes[1].semilogy(p["y"], p["a"] * 1e6)
+        axes[0].plot(p["y"], p["gdot_pl"], label=f"γ = {strain:g}")
+        axes[1].plot(p["y"], p["a"] * 1e6)
         axes[2].plot(p["y"], p["chi"])
-    for ax, label in zip(axes, ("$\\dot\\gamma^{pl}$ (1/s)", "$a$ ($\\mu$m)", "$\\chi$")):
-        ax.set_xlabel("$y$ (m)")
+    log_y(axes[1])
+    for ax, label in zip(axes, ("γ̇ᵖˡ (1/s)", "a (μm)", "χ")):
+        ax.set_xlabel("y (m)")
         ax.set_ylabel(label)
-    axes[0].legend(fontsize=7)
+    axes[0].legend(fontsize=7, loc=loc)
     if title:
-        axes[0].set_title(title)
+        _title(axes[0], title)
 
 
 def band_story(band: dict, homogeneous: dict, profiles: dict, path: Path, title: str) -> Path:
     """Fig. 2 (band and homogeneous, with and without breakage) beside the profiles of Figs. 5-10
     (gdot_pl, a, chi across the layer; with breakage left, without right).
     band, homogeneous: {label: series}; profiles: {label: read_profiles(...)}."""
-    fig = plt.figure(figsize=(14, 10))
+    fig = _figure((14, 10), left=0.06, right=0.98, bottom=0.06, top=0.96)
     grid = fig.add_gridspec(3, 3)
     ax = fig.add_subplot(grid[0, 0])
     stress_strain(ax, {**{f"band, {k}": v for k, v in band.items()},
@@ -93,7 +107,7 @@ def band_story(band: dict, homogeneous: dict, profiles: dict, path: Path, title:
     ax.set_title(title)
     ax = fig.add_subplot(grid[1, 0])
     grain_size(ax, {f"band, {k}": v for k, v in band.items()}, "a_center")
-    ax.set_title("$a$ at y = 0")
+    ax.set_title("a at y = 0")
     ax = fig.add_subplot(grid[2, 0])
     for k, v in band.items():
         ax.plot(v["strain"], v["band_width"], label=f"band width, {k}")
@@ -115,8 +129,11 @@ def regime_map(rows: list, path: Path, base=None) -> Path:
     """The regime of each sweep run in the (gdot, chibar) plane, with and without breakage;
     the paper's two band scenarios are circled."""
     kappas = sorted({r["kappa0"] for r in rows}, reverse=True)
-    fig, axes = plt.subplots(1, len(kappas), figsize=(6 * len(kappas), 4.5), squeeze=False)
-    for ax, kappa0 in zip(axes[0], kappas):
+    width = 6 * len(kappas)
+    # margins in inches: the y tick labels and label at the left, "Sec. IX B" at the right
+    fig = _figure((width, 4.5), left=0.8 / width, right=1 - 0.6 / width, bottom=0.13, top=0.92)
+    for i, kappa0 in enumerate(kappas):
+        ax = fig.add_subplot(1, len(kappas), i + 1)
         for regime, (marker, color) in REGIME_STYLE.items():
             pts = [(r["gdot"], r["chibar"]) for r in rows
                    if r["kappa0"] == kappa0 and r["regime"] == regime]
@@ -126,9 +143,9 @@ def regime_map(rows: list, path: Path, base=None) -> Path:
             ax.scatter([gdot], [chibar], s=300, facecolors="none", edgecolors="k")
             ax.annotate(name, (gdot, chibar), textcoords="offset points", xytext=(8, 8), fontsize=8)
         ax.set_xscale("log")
-        ax.set_xlabel("imposed strain rate $\\dot\\gamma$ (1/s)")
-        ax.set_ylabel("initial compactivity $\\bar\\chi$")
-        ax.set_title(f"$\\kappa_0$ = {kappa0:g}" + (" (no breakage)" if kappa0 == 0 else ""))
+        ax.set_xlabel("imposed strain rate γ̇ (1/s)")
+        ax.set_ylabel("initial compactivity χ̄")
+        ax.set_title(f"κ₀ = {kappa0:g}" + (" (no breakage)" if kappa0 == 0 else ""))
         ax.legend(fontsize=8)
     return _save(fig, Path(path))
 
@@ -140,35 +157,65 @@ def plot_run(scn, series: dict, directory: Path, companions: dict | None = None)
     me = "with breakage" if scn.params.kappa0 > 0 else "no breakage"
     curves = {f"{scn.name} ({me})": series, **(companions or {})}
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    stress_strain(ax, curves)
-    ax.set_title(f"Fig. 2: {scn.name}, $\\dot\\gamma$ = {scn.loading.gdot:g}/s")
+    fig = _figure((6, 4))
+    ax = fig.add_subplot()
+    # the stress rises from 0 at the left, peaks and falls to a plateau: the lower right is free
+    stress_strain(ax, curves, loc="lower right")
+    _title(ax, f"Fig. 2: {scn.name}, γ̇ = {scn.loading.gdot:g}/s")
     paths.append(_save(fig, directory / "stress_strain.png"))
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    energy_partition(ax, series)
-    ax.set_title(f"Fig. 3: energy partition, {scn.name}")
+    fig = _figure((6, 4), left=0.13)
+    ax = fig.add_subplot()
+    energy_partition(ax, series, loc="upper right")
+    _title(ax, f"Fig. 3: energy partition, {scn.name}")
     paths.append(_save(fig, directory / "energy.png"))
 
     a_column = "a" if "a" in series else "a_center"
-    fig, ax = plt.subplots(figsize=(6, 4))
-    grain_size(ax, {k: v for k, v in curves.items() if a_column in v}, a_column)
+    fig = _figure((6, 4))
+    ax = fig.add_subplot()
+    grain_size(ax, {k: v for k, v in curves.items() if a_column in v}, a_column, loc="center right")
     if "a_edge" in series:
-        ax.semilogy(series["strain"], np.asarray(series["a_edge"]) * 1e6, "--", label="a at y = L")
-        ax.legend()
-    ax.set_title(f"Fig. 4: grain size, {scn.name}")
+        ax.plot(series["strain"], np.asarray(series["a_edge"]) * 1e6, "--", label="a at y = L")
+        ax.legend(loc="center right")
+    _title(ax, f"Fig. 4: grain size, {scn.name}")
     paths.append(_save(fig, directory / "grain_size.png"))
 
     profiles = read_profiles(directory / "profiles")
     if profiles:
-        fig, axes = plt.subplots(1, 3, figsize=(13, 4))
-        profile_panels(axes, profiles, title=f"{scn.name} ({me})")
+        fig = _figure((13, 4), left=0.055, right=0.99, wspace=0.25)
+        axes = [fig.add_subplot(1, 3, i) for i in (1, 2, 3)]
+        profile_panels(axes, profiles, title=f"{scn.name} ({me})", loc="upper right")
         paths.append(_save(fig, directory / "profiles.png"))
     return paths
 
 
+def log_y(ax):
+    """A logarithmic y axis with plain labels at 1, 2 and 5 times the powers of ten and no minor
+    ticks: matplotlib's default draws ~10 minor ticks per decade (each tick is a few artists, the
+    most costly part of these figures) and writes its labels as mathtext."""
+    from matplotlib.ticker import LogLocator, NullLocator, StrMethodFormatter
+    ax.set_yscale("log")
+    ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(StrMethodFormatter("{x:g}"))
+    ax.yaxis.set_minor_locator(NullLocator())
+
+
+def _title(ax, text):
+    """The title at its default place (an explicit y: matplotlib does not then measure the tick
+    labels again to move a title clear of an x axis at the top, which these figures do not have)."""
+    ax.set_title(text, y=1.0)
+
+
+def _figure(size, **margins):
+    """A Figure of size (inches) on its own Agg canvas, with MARGINS updated by margins."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=size, dpi=DPI)
+    FigureCanvasAgg(fig)
+    fig.subplots_adjust(**{**MARGINS, **margins})
+    return fig
+
+
 def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    fig.canvas.print_png(path, pil_kwargs={"compress_level": PNG_COMPRESSION})
     return path
