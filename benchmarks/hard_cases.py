@@ -4,30 +4,33 @@ D0.
 
     .venv/bin/python benchmarks/hard_cases.py            # ~10 min on 2 cores
     .venv/bin/python benchmarks/hard_cases.py --quick    # the mesh study only on two meshes
+    .venv/bin/python benchmarks/hard_cases.py --smoke    # one case, one mesh case on two meshes
     .venv/bin/python benchmarks/hard_cases.py --tables   # the tables of benchmarks/README.md
 
 Each case either completes with chi > 0, 0 < a <= a0, a non-increasing at every node (to
 round-off), finite fields and the first law closed, or stops with runner.SolverError naming
 what failed and at which strain; the table says which.  Mesh dependence: for the options of
 MESH_CASES the run is repeated on the meshes of MESHES, and the stress peak, a(0) and the band
-width at strain 0.3 are compared with the finest mesh.  Writes results.json["hard_cases"] (that
-key only).
+width at strain 0.3 are compared with the finest mesh.  Writes results.json["hard_cases"] (or
+--results; that key only) once every case has run: a case with violations, or a run of the mesh
+study that stops, ends the script with status 1 and the results file as it was (a clean stop of
+a hard case is one of its recorded outcomes).
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from fem_gouge import output, scenario
+from fem_gouge import output, runner, scenario
 from fem_gouge.robustness import checked_run, hard_cases
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from work_precision import RESULTS, machine, write_results  # noqa: E402
+from common import (CaseFailed, check_injected, machine, now, options, parse,  # noqa: E402
+                    read_results, run, write_results)
 
 SCENARIOS = ("disorder-limited", "diffusion-limited")
 END_STRAIN = 0.5
@@ -36,6 +39,8 @@ CASES = {"default": {}, **hard_cases(END_STRAIN, coarsest=0.5), "kappa0=0": dict
 MESH_CASES = {"D0=1": dict(D0=1.0), "D0=1e3": dict(D0=1e3), "D0=1e5": dict(D0=1e5),
               "D0=1e5, kappa0=0": dict(D0=1e5, kappa0=0.0)}
 MESHES = [(3.2e-2, 0.32), (1.6e-2, 0.16), (8e-3, 8e-2), (2e-3, 2e-2)]
+SMOKE = dict(SCENARIOS=("disorder-limited",), CASES={"default": {}},
+             MESH_CASES={"D0=1": dict(D0=1.0)}, MESHES=MESHES[:2])
 
 
 def base(name, **options):
@@ -47,6 +52,16 @@ def outcome_row(case, out) -> dict:
     return dict(case=case, **dataclasses.asdict(out))
 
 
+def checked_case(name, case, opts) -> dict:
+    """checked_run of one hard case; CaseFailed if it violates a check."""
+    label = f"{name} {case}"
+    check_injected(label)
+    row = outcome_row(case, checked_run(base(name, **opts)))
+    if row["violations"]:
+        raise CaseFailed(f"{label}: violations {row['violations'][:3]}")
+    return row
+
+
 def mesh_study(name, meshes, log) -> dict:
     """Stress peak, a(0) and band width at strain 0.3 per mesh, relative to the finest mesh."""
     out = {}
@@ -54,7 +69,12 @@ def mesh_study(name, meshes, log) -> dict:
         rows = []
         for h_min, h_max in meshes:
             scn = base(name, h_min=h_min, h_max=h_max, **opts)
-            res = _values_at(scn)
+            label = f"{name} {case} mesh {h_min:g}/{h_max:g}"
+            check_injected(label)
+            try:
+                res = _values_at(scn)
+            except runner.SolverError as exc:
+                raise CaseFailed(f"{label}: {exc}") from exc
             rows.append(dict(h_min=h_min, h_max=h_max, **res))
         fine = rows[-1]
         for r in rows:
@@ -69,7 +89,6 @@ def mesh_study(name, meshes, log) -> dict:
 
 
 def _values_at(scn) -> dict:
-    from fem_gouge import runner
     problem = runner.build_problem(scn)
     series, _ = runner.simulate(scn, problem=problem)
     i = int(np.argmin(np.abs(series["strain"] - 0.3)))
@@ -108,37 +127,37 @@ def markdown_tables(entry: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = options(argparse.ArgumentParser(description=__doc__.split("\n")[0]),
+                 smoke="disorder-limited: the default case, and D0=1 on the two coarsest meshes")
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", type=Path, default=RESULTS)
     ap.add_argument("--tables", action="store_true",
                     help="print the markdown tables of the stored results and exit")
-    args = ap.parse_args(argv)
+    args = parse(ap, argv)
     if args.tables:
-        import json
-        print(markdown_tables(json.loads(args.out.read_text())["hard_cases"]))
+        print(markdown_tables(read_results(args.results)["hard_cases"]))
         return 0
-    log = lambda msg: print(msg, flush=True)
+    if args.smoke:
+        globals().update(SMOKE)
+    log = lambda msg: print(msg, flush=True)  # noqa: E731
     entry = {"cases": {}, "mesh_dependence": {}}
     meshes = MESHES[1:3] if args.quick else MESHES
     for name in SCENARIOS:
         rows = []
         if not args.quick:
             for case, opts in CASES.items():
-                out = checked_run(base(name, **opts))
-                rows.append(outcome_row(case, out))
-                log(f"{name} {case}: {out.status} at strain {out.end_strain:.4g}, {out.steps} "
-                    f"steps ({out.rejected} rejected), {out.wall_s:.1f} s, violations "
-                    f"{out.violations[:2]}{' ' + out.message if out.message else ''}")
+                rows.append(checked_case(name, case, opts))
+                r = rows[-1]
+                log(f"{name} {case}: {r['status']} at strain {r['end_strain']:.4g}, {r['steps']} "
+                    f"steps ({r['rejected']} rejected), {r['wall_s']:.1f} s"
+                    f"{' ' + r['message'] if r['message'] else ''}")
         entry["cases"][name] = rows
         entry["mesh_dependence"][name] = mesh_study(name, meshes, log)
-    entry.update(machine=machine(), versions=output.versions(), quick=args.quick,
-                 date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
-    write_results(entry, args.out, key="hard_cases")
-    bad = [(n, r["case"]) for n, rows in entry["cases"].items() for r in rows if r["violations"]]
-    log(f"wrote {args.out}; cases with violations: {bad or 'none'}")
-    return 1 if bad else 0
+    entry.update(machine=machine(ranks=1), versions=output.versions(), quick=args.quick,
+                 smoke=args.smoke, date=now())
+    write_results(entry, args.results, key="hard_cases")
+    log(f"wrote {args.results}; no case with violations")
+    return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run(main))

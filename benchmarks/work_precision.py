@@ -1,7 +1,8 @@
 """Work-precision study of fem_gouge against the independent FV reference (GitHub issue 4).
 
-    .venv/bin/python benchmarks/work_precision.py            # full ladder, 3 repeats (~15 min)
-    .venv/bin/python benchmarks/work_precision.py --quick    # small ladder, 1 repeat (a smoke run)
+    .venv/bin/python benchmarks/work_precision.py            # full ladder, 3 repeats (~3 min)
+    .venv/bin/python benchmarks/work_precision.py --quick    # small ladder, 1 repeat
+    .venv/bin/python benchmarks/work_precision.py --smoke    # one setting of each kind (~15 s)
 
 For the disorder-limited and the diffusion-limited band (with breakage, kappa0 = 0.1, to strain
 0.5) it runs
@@ -30,20 +31,17 @@ runner.build_problem (gmsh mesh, forms loaded from the FFCx/JIT cache, matrices,
 warm-up build before the timed runs keeps the first-ever JIT compilation out of both.  FV:
 "solve" is solve_ivp alone (ReferenceResult.wall_time), "total" the whole solve_reference call.
 
-Writes benchmarks/results.json (key "work_precision" only; other keys are kept) and
-benchmarks/work_precision.png (error against wall time, both solvers on the same axes).
+Writes benchmarks/results.json (or --results; key "work_precision" only, other keys are kept)
+and work_precision.png beside it (error against wall time, both solvers on the same axes) once
+the whole study has run: a failed case (a FEM run that stops, an FV run or the truth that does
+not succeed, a Richardson run) ends the script with status 1 and the results file as it was.
 """
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
-import os
-import platform
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -51,8 +49,10 @@ import numpy as np
 
 from fem_gouge import output, reference, runner, scenario
 
-HERE = Path(__file__).resolve().parent
-RESULTS = HERE / "results.json"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import (CaseFailed, check_injected, machine, now, options, parse,  # noqa: E402
+                    read_results, run, write_results)
+
 KEY = "work_precision"
 
 SCENARIOS = ("disorder-limited", "diffusion-limited")
@@ -76,7 +76,15 @@ RICHARDSON = dict(mesh=(1.6e-2, 0.16), dt_strain=(2e-4, 1e-4, 5e-5))
 QUICK = dict(MESHES=[(1.6e-2, 0.16), (2e-3, 2e-2)], RTOLS=(2e-4, 3e-5),
              OTHER_INTEGRATORS=[("bdf2", (1.6e-2, 0.16), 3e-5)],
              REF_LADDER=[(50, 1e-5), (200, 1e-6)], TRUTH=(801, 1e-9), TRUTH_CHECK=[(401, 1e-9)],
-             RICHARDSON=dict(mesh=(1.6e-2, 0.16), dt_strain=(1e-3, 5e-4, 2.5e-4)))
+             RICHARDSON=dict(mesh=(1.6e-2, 0.16), dt_strain=(2e-4, 1e-4, 5e-5)))
+# (fixed BDF2 steps of 1e-3 and 5e-4 do not converge through the stress peak on 56 cells, 5e-4
+# does on 32 cells)
+# one setting of each kind, one repeat, one round head to head: that every part runs
+SMOKE = dict(SCENARIOS=("disorder-limited",), MESHES=[(3.2e-2, 0.32)], RTOLS=(2e-4,),
+             OTHER_INTEGRATORS=[("bdf2", (3.2e-2, 0.32), 1e-4)], REF_LADDER=[(100, 1e-5)],
+             TRUTH=(201, 1e-8), TRUTH_CHECK=[(101, 1e-8)], HEAD_TO_HEAD_ROUNDS=1,
+             RICHARDSON=dict(mesh=(3.2e-2, 0.32), dt_strain=(5e-4, 2.5e-4, 1.25e-4)))
+HEAD_TO_HEAD_ROUNDS = 7
 
 
 def base_scenario(name: str, **options):
@@ -107,15 +115,26 @@ def _wanted():
 
 
 # --- runs ----------------------------------------------------------------------------------------
+def _fem_label(scn) -> str:
+    return (f"{scn.name} fem {scn.solver.integrator} {scn.mesh.h_min:g}/{scn.mesh.h_max:g} "
+            f"rtol={scn.solver.rtol:g}" + (f" fixed dt={scn.solver.dt_initial_strain:g}"
+                                            if scn.solver.fixed_dt else ""))
+
+
 def run_fem(scn, truth, repeats: int) -> dict:
     """fem_gouge on scn: medians of setup and solve time over `repeats`, counts, errors."""
+    label = _fem_label(scn)
+    check_injected(label)
     runner.build_problem(scn)                       # warm-up: JIT cache, gmsh
     setups, solves, cpus = [], [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
         problem = runner.build_problem(scn)
         t1, c1 = time.perf_counter(), time.process_time()
-        series, stepper = runner.simulate(scn, problem=problem)
+        try:
+            series, stepper = runner.simulate(scn, problem=problem)
+        except runner.SolverError as exc:
+            raise CaseFailed(f"{label}: {exc}") from exc
         t2, c2 = time.perf_counter(), time.process_time()
         setups.append(t1 - t0)
         solves.append(t2 - t1)
@@ -149,16 +168,24 @@ def solve_fv(scn, n, rtol, profile=False):
                                      profile_strains=())
 
 
+def solve_fv_checked(scn, n, rtol, profile=False):
+    """solve_fv, CaseFailed if the reference does not succeed."""
+    label = f"{scn.name} fv n={n} rtol={rtol:g}"
+    check_injected(label)
+    r = solve_fv(scn, n, rtol, profile=profile)
+    if not r.success:
+        raise CaseFailed(f"{label}: {r.message}")
+    return r
+
+
 def run_fv(scn, n, rtol, truth, repeats: int) -> dict:
     solves, totals, cpus = [], [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
-        r = solve_fv(scn, n, rtol)
+        r = solve_fv_checked(scn, n, rtol)
         totals.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
         solves.append(r.wall_time)
-    if not r.success:
-        return dict(solver="fv_reference", n_cells=n, rtol=rtol, failed=r.message)
     values = {(name, g): r.at(g, name) for name, g in _wanted()}
     row = dict(solver="fv_reference", n_cells=n, rtol=rtol, atol=rtol * 1e-2,
                solve_s=statistics.median(solves), total_s=statistics.median(totals),
@@ -173,11 +200,11 @@ def truth_and_check(scn, log) -> tuple:
     """The truth and its own error: Richardson in n (order 2) from the TRUTH_CHECK runs at the
     truth's rtol, and the change from the looser-rtol run."""
     n_t, rt_t = TRUTH
-    truth = solve_fv(scn, n_t, rt_t, profile=True)
+    truth = solve_fv_checked(scn, n_t, rt_t, profile=True)
     log(f"  truth FV n={n_t} rtol={rt_t:g}: {truth.wall_time:.1f} s, {truth.message}")
     check, same_rtol = {}, {}
     for n, rt in TRUTH_CHECK:
-        r = solve_fv(scn, n, rt, profile=True)
+        r = solve_fv_checked(scn, n, rt, profile=True)
         values = {(name, g): r.at(g, name) for name, g in _wanted()}
         check[f"n={n} rtol={rt:g}"] = dict(wall_s=r.wall_time,
                                            **errors(r.strain, r.stress, values, truth))
@@ -207,11 +234,7 @@ def richardson_fem(name, truth, log) -> dict:
     for d in RICHARDSON["dt_strain"]:
         scn = base_scenario(name, h_min=h_min, h_max=h_max, fixed_dt=True,
                             dt_initial_strain=d, rtol=1e-6, integrator="bdf2")
-        try:
-            runs.append(run_fem(scn, truth, repeats=1))
-        except runner.SolverError as exc:
-            log(f"  Richardson run dt={d:g} failed: {exc}")
-            return {"failed": str(exc)}
+        runs.append(run_fem(scn, truth, repeats=1))
     out = {"mesh": [h_min, h_max], "dt_strain": list(RICHARDSON["dt_strain"]),
            "runs": [{k: r[k] for k in ("solve_s", "steps", "err_s", "err_a@0.3")} for r in runs]}
     for key in ("a_center@0.3", "a_center@0.5", "band_width@0.3", "peak_stress"):
@@ -235,9 +258,12 @@ def default_memory(name="disorder-limited") -> dict:
             "d = tempfile.mkdtemp(); runner.run(sys.argv[1], out=d + '/run', quiet=True); "
             "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, hwm.split()[1])")
+    check_injected(f"{name} memory")
     t0 = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", code, name], capture_output=True, text=True,
-                         check=True)
+    out = subprocess.run([sys.executable, "-c", code, name], capture_output=True, text=True)
+    if out.returncode != 0:
+        raise CaseFailed(f"{name} memory: the run exited with {out.returncode}:\n"
+                         f"{out.stderr[-2000:]}")
     maxrss, hwm = (int(v) / 1024 for v in out.stdout.split()[-2:])
     return dict(scenario=name, with_outputs=True, wall_s=time.perf_counter() - t0,
                 VmHWM_MB=hwm, ru_maxrss_MB=maxrss)
@@ -306,10 +332,11 @@ def study(names, repeats, log) -> dict:
     return result
 
 
-def head_to_head(scn, fv_best, truth, log, rounds: int = 7) -> dict:
+def head_to_head(scn, fv_best, truth, log, rounds: int | None = None) -> dict:
     """The default FEM run and the cheapest FV setting that meets the accuracy, timed in
     alternation (rounds x each), so that a varying load on a shared machine hits both alike.
     Wall and CPU (process) time of the whole call: FEM build + simulate, FV solve_reference."""
+    rounds = rounds or HEAD_TO_HEAD_ROUNDS
     fem, fv = {"wall": [], "cpu": []}, {"wall": [], "cpu": []}
     for _ in range(rounds):
         for acc, call in ((fem, lambda: runner.simulate(scn, problem=runner.build_problem(scn))),
@@ -340,29 +367,6 @@ def _fmt(r) -> str:
             f"solve {r['solve_s']:.2f} s setup {r['setup_s']:.2f} s, {r['steps']} steps "
             f"({r['rejected']} rej, {r['newton_its']} its), err_s {r['err_s']:.1e} "
             f"err_a {r['err_a@0.3']:.1e}")
-
-
-def machine() -> dict:
-    cpu = "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return dict(nproc=os.cpu_count(), cpu=cpu, platform=platform.platform(),
-                ranks=1)
-
-
-def write_results(entry: dict, path: Path = RESULTS, key: str = KEY):
-    """Read-modify-write of one key only (other keys, e.g. scaling_2d, are kept)."""
-    data = json.loads(path.read_text()) if path.exists() else {}
-    data[key] = entry
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=1)
-    os.replace(tmp, path)
 
 
 def plot(result: dict, path: Path):
@@ -458,31 +462,31 @@ def markdown_tables(result: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    ap = options(argparse.ArgumentParser(description=__doc__.split("\n")[0]),
+                 smoke="one mesh, rtol and FV setting, a coarse truth, 1 repeat (~15 s)")
+    ap.add_argument("--scenarios", nargs="+")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--quick", action="store_true", help="small ladder, 1 repeat (smoke run)")
-    ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--quick", action="store_true", help="small ladder, 1 repeat")
     ap.add_argument("--tables", action="store_true",
                     help="print the markdown tables of the stored results and exit")
-    args = ap.parse_args(argv)
+    args = parse(ap, argv)
     if args.tables:
-        print(markdown_tables(json.loads(args.out.read_text())[KEY]))
+        print(markdown_tables(read_results(args.results)[KEY]))
         return 0
-    if args.quick:
-        globals().update(QUICK)
+    if args.quick or args.smoke:
+        globals().update(SMOKE if args.smoke else QUICK)
         args.repeats = 1
-    log = lambda msg: print(msg, flush=True)
+    log = lambda msg: print(msg, flush=True)  # noqa: E731
     t0 = time.perf_counter()
-    result = study(args.scenarios, args.repeats, log)
-    result.update(machine=machine(), versions=output.versions(), quick=args.quick,
-                  date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-                  study_wall_s=time.perf_counter() - t0, command=" ".join(sys.argv))
-    write_results(result, args.out)
-    plot(result, args.out.with_name("work_precision.png"))
-    log(f"wrote {args.out} and {args.out.with_name('work_precision.png')}")
+    result = study(args.scenarios or list(SCENARIOS), args.repeats, log)
+    result.update(machine=machine(ranks=1), versions=output.versions(), quick=args.quick,
+                  smoke=args.smoke, date=now(), study_wall_s=time.perf_counter() - t0,
+                  command=" ".join(sys.argv))
+    write_results(result, args.results, key=KEY)
+    plot(result, args.results.with_name("work_precision.png"))
+    log(f"wrote {args.results} and {args.results.with_name('work_precision.png')}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run(main))
