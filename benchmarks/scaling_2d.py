@@ -5,9 +5,12 @@
     .venv/bin/python benchmarks/scaling_2d.py --only 1e6      # re-measure one size, keep the rest
     .venv/bin/python benchmarks/scaling_2d.py --plot-only     # redraw scaling_2d.png
     .venv/bin/python benchmarks/scaling_2d.py --table         # the Markdown table of docs/layer.md
+    .venv/bin/python benchmarks/scaling_2d.py --smoke --results /tmp/r.json   # 1e4 cells, Krylov,
+                                                              # 2 steps x 2 repeats (~15 s)
 
 The driver runs each case in its own `mpirun -n R` process (R = 1, 2) and writes, under the key
-"scaling_2d" of benchmarks/results.json (read-modify-write: other keys are kept), per case: the
+"scaling_2d" of benchmarks/results.json (or --results; read-modify-write: other keys are kept)
+once every case has succeeded (a failed case: exit status 1 and the file as it was), per case: the
 cells, unknowns, wall time per step (median over the steps of all repeats), Newton iterations per
 step, Krylov iterations per Newton iteration, peak resident memory (max and sum over ranks) and
 the setup time, the fraction of the step time spent assembling (residual and Jacobian
@@ -19,7 +22,10 @@ The state.  Steps from the initial state are elastic (one cheap Newton iteration
 says nothing about the solver.  So a 1-D band (scenario layer-2d, same y grading) is first run
 to STRAIN_START, just past the stress peak, where the band localises and both the stiff chi
 source and the diffusion are active; its chi(y), a(y) and s are extruded onto the 2-D mesh, and
-each repeat takes N fixed backward Euler steps of the 1-D run's last step size from there.  The
+each repeat takes N fixed backward Euler steps of the 1-D run's last step size from there
+(BandProblem.set_state: the same starting state, and what depends on it, for every repeat).
+The 1-D states are computed once per invocation, in a temporary directory removed at the end:
+nothing is reused from an earlier invocation (whose code or options may have differed).  The
 meshes are structured triangle layers [0, 0.5] x [-1, 1] of uniform cell size h (nx = W/h), so
 the cell count is 2 W 2L / h^2.
 """
@@ -41,16 +47,17 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from work_precision import machine, write_results  # noqa: E402
+from common import (CaseFailed, check_injected, machine, options, parse,  # noqa: E402
+                    read_results, run, write_results)
 
-RESULTS = HERE / "results.json"
-PLOT = HERE / "scaling_2d.png"
+PLOT_NAME = "scaling_2d.png"
 KEY = "scaling_2d"
 SCENARIO = "layer-2d"
 W, L = 0.5, 1.0
 STRAIN_START = 0.18
 TARGET_CELLS = (1e4, 3e4, 1e5, 3e5, 1e6)
 LU_MAX_CELLS = 1e5          # direct LU beyond this takes minutes per step and GBs
+SMOKE = dict(cells=1e4, solvers=("krylov",), steps=2, repeats=2)
 
 
 def mesh_size(cells: float) -> tuple[float, int]:
@@ -80,10 +87,25 @@ def band_state(path: Path, h: float):
     np.savez(path, y=p["y"], chi=p["chi"], a=p["a"], s=prob.stress, dt=dts[-1])
 
 
+def extruded_state(prob, state) -> np.ndarray:
+    """The 1-D band's chi(y) and a(y) at the locally owned nodes of prob, in the layout of
+    BandProblem.set_state: per owned node its components (chi, a) interleaved."""
+    from fem_gouge import compat
+    from fem_gouge import mesh as mesh_mod
+    V, bs = prob.forms.V, prob.bs
+    owned = compat.owned_nodes(V)
+    y = compat.dof_coordinates(V)[:owned, mesh_mod.y_axis(prob.mesh)]
+    fields = np.empty(owned * bs)
+    for k, name in enumerate(("chi", "a")[:bs]):
+        fields[k::bs] = np.interp(y, state["y"], state[name])
+    return fields
+
+
 def run_case(args):
     """One (cells, ranks, solver) case: repeats x steps from the extruded band state."""
     from mpi4py import MPI
-    from fem_gouge import compat, scenario
+    from fem_gouge import scenario
+    from fem_gouge import compat
     from fem_gouge import mesh as mesh_mod
     from fem_gouge.band import BandProblem
     comm = MPI.COMM_WORLD
@@ -94,13 +116,13 @@ def run_case(args):
     t0 = time.perf_counter()
     mesh = mesh_mod.layer_mesh(comm, W, L, h, h, scn.mesh.fine_width, nx, "triangle")
     prob = BandProblem(scn, comm=comm, mesh=mesh)
-    fm, bs = prob.forms, prob.bs
-    y = compat.dof_coordinates(fm.V)[:, 1]
-    u0 = compat.values(fm.u).copy()
-    u0[0::bs] = np.interp(y, state["y"], state["chi"])
-    u0[1::bs] = np.interp(y, state["y"], state["a"])
+    if not hasattr(prob, "set_state"):
+        raise RuntimeError("BandProblem.set_state(fields, s) is missing: this benchmark sets "
+                           "its starting state with it")
+    fields0 = extruded_state(prob, state)
     s0 = float(state["s"])
     dt = float(state["dt"])
+    label = f"{args.cells:g} cells {args.solver} {comm.size} rank{'s' if comm.size > 1 else ''}"
     setup = time.perf_counter() - t0
     callback_s = [0.0]       # time in the residual/Jacobian callbacks: assembly and copies
     sol = prob.solver
@@ -115,16 +137,17 @@ def run_case(args):
     sol.snes.setJacobian(timed(sol.jacobian), sol.M, sol.M)
     times, newton, krylov = [], [], []
     for rep in range(args.repeats):
-        # the benchmark's own starting state (BandProblem has no public state setter)
-        prob._u_acc, prob._s_acc = u0.copy(), s0
+        prob.set_state(fields0, s0)
         t = 0.0
-        for _ in range(args.steps):
+        for step in range(args.steps):
             its0, lin0 = prob.solver.total_its, prob.solver.total_linear
             comm.barrier()
             t1 = time.perf_counter()
             ok, its, why = prob.try_step(t, dt)
             if not ok:
-                raise RuntimeError(f"step failed: {why}")
+                raise RuntimeError(f"{label}: repeat {rep + 1}, step {step + 1} failed: {why}")
+            if rep == args.repeats - 1 and step == args.steps - 1:
+                check_injected(label)
             prob.accept(dt)
             comm.barrier()
             times.append(time.perf_counter() - t1)
@@ -145,7 +168,7 @@ def run_case(args):
                    setup_s=setup, assembly_fraction=callback_s[0] / sum(times),
                    load_average_1min=os.getloadavg()[0],
                    date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
-        Path(args.out).write_text(json.dumps(out))
+        Path(args.case_out).write_text(json.dumps(out))
 
 
 # --- the driver ---------------------------------------------------------------------------------
@@ -157,16 +180,26 @@ def mpirun(n: int, *args, timeout=3600):
 
 
 def drive(args):
-    work = Path(tempfile.gettempdir()) / "fem_gouge_scaling_2d"   # band states, case files
-    work.mkdir(exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="fem_gouge_scaling_2d_") as work:
+        entry = _drive(args, Path(work))       # band states and case files of this invocation
+    write_results(entry, args.results, key=KEY)
+    plot(entry, args.results.with_name(PLOT_NAME))
+    print(f"wrote {args.results} and {args.results.with_name(PLOT_NAME)}", flush=True)
+
+
+def _drive(args, work: Path) -> dict:
+    """Every case; CaseFailed at the first that fails (nothing is written then)."""
     sizes = TARGET_CELLS[:2] if args.quick else TARGET_CELLS
     kept = []
-    if args.only:
+    if args.smoke:
+        sizes = [SMOKE["cells"]]
+    elif args.only:
         sizes = [float(c) for c in args.only.split(",")]
-        old = json.loads(RESULTS.read_text()).get(KEY, {}) if RESULTS.exists() else {}
+        old = read_results(args.results).get(KEY, {})
         kept = [c for c in old.get("cases", [])
-                if not any(abs(c.get("cells", c.get("target_cells", 0)) / n - 1) < 0.1
-                           for n in sizes)]
+                if "error" not in c
+                and not any(abs(c.get("cells", c.get("target_cells", 0)) / n - 1) < 0.1
+                            for n in sizes)]
     import dolfinx, petsc4py  # noqa: F401,E401  (loaded, so that versions() reports them)
     from fem_gouge import output
     entry = dict(machine=machine(), versions=output.versions(),
@@ -175,23 +208,22 @@ def drive(args):
     for cells in sizes:
         h, _ = mesh_size(cells)
         state = work / f"band_h{h:.6g}.npz"
-        if not state.exists():
-            band_state(state, h)
+        band_state(state, h)
         big = cells >= 5e5
         steps, repeats = (args.big_steps, 1) if big else (4, 3)
         solvers = ["krylov"] + (["lu"] if cells <= LU_MAX_CELLS else [])
+        if args.smoke:
+            steps, repeats, solvers = SMOKE["steps"], SMOKE["repeats"], list(SMOKE["solvers"])
         for solver in solvers:
             for ranks in (1, 2):
                 out = work / f"case_{int(cells)}_{solver}_{ranks}.json"
                 t = time.perf_counter()
                 proc = mpirun(ranks, "--case", "--cells", cells, "--solver", solver,
                               "--state", state, "--steps", steps, "--repeats", repeats,
-                              "--out", out)
+                              "--case-out", out)
                 if proc.returncode != 0:
-                    print(f"FAILED {cells:g} {solver} {ranks}:\n{proc.stderr[-2000:]}", flush=True)
-                    entry["cases"].append(dict(target_cells=cells, solver=solver, ranks=ranks,
-                                               error=proc.stderr[-500:]))
-                    continue
+                    raise CaseFailed(f"{cells:g} cells {solver} on {ranks} rank(s): mpirun "
+                                     f"exited with {proc.returncode}:\n{proc.stderr[-3000:]}")
                 res = json.loads(out.read_text())
                 entry["cases"].append(res)
                 print(f"{res['cells']:>8d} cells {solver:6s} np={ranks}: "
@@ -199,10 +231,9 @@ def drive(args):
                       f"{res['krylov_per_newton']:.1f} lin/Newton, "
                       f"{res['peak_rss_mb_max']:.0f} MB/rank ({time.perf_counter() - t:.0f} s)",
                       flush=True)
-                write_results(entry, key=KEY)  # keep partial results
     entry["summary"] = summarise(entry["cases"])
-    write_results(entry, key=KEY)
-    plot(entry)
+    entry["smoke"] = args.smoke
+    return entry
 
 
 def summarise(cases: list) -> dict:
@@ -249,7 +280,7 @@ def table(entry: dict) -> str:
     return "\n".join(lines)
 
 
-def plot(entry: dict):
+def plot(entry: dict, path: Path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -278,11 +309,13 @@ def plot(entry: dict):
     fig.suptitle(f"2-D layer, one implicit step past the stress peak "
                  f"({entry['machine']['nproc']} x {entry['machine']['cpu']})", fontsize=9)
     fig.tight_layout()
-    fig.savefig(PLOT, dpi=120)
+    fig.savefig(path, dpi=120)
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def main(argv=None) -> int:
+    ap = options(argparse.ArgumentParser(description=__doc__.split("\n")[0]),
+                 smoke=f"{SMOKE['cells']:g} cells, {', '.join(SMOKE['solvers'])}, 1 and 2 ranks, "
+                       f"{SMOKE['steps']} steps x {SMOKE['repeats']} repeats")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", help="comma-separated cell counts to re-measure")
     ap.add_argument("--big-steps", type=int, default=3, help="steps of the 1e6-cell cases")
@@ -294,17 +327,18 @@ def main():
     ap.add_argument("--state")
     ap.add_argument("--steps", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--out")
-    args = ap.parse_args()
+    ap.add_argument("--case-out", help=argparse.SUPPRESS)
+    args = parse(ap, argv)
     if args.case:
         run_case(args)
     elif args.table:
-        print(table(json.loads(RESULTS.read_text())[KEY]))
+        print(table(read_results(args.results)[KEY]))
     elif args.plot_only:
-        plot(json.loads(RESULTS.read_text())[KEY])
+        plot(read_results(args.results)[KEY], args.results.with_name(PLOT_NAME))
     else:
         drive(args)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run(main))
