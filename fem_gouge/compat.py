@@ -1,4 +1,4 @@
-"""Every dolfinx-version-specific call of fem_gouge, and nothing else (written for dolfinx 0.5.2).
+"""Every dolfinx-version-specific call of fem_gouge, and nothing else (dolfinx 0.5.2 and 0.9).
 
 Moving to a newer dolfinx should be a change to this file only: the rest of the package calls
 these thin wrappers and never `dolfinx.fem.FunctionSpace`, `u.vector`, `gmshio` & co. directly
@@ -9,6 +9,8 @@ laws.py) and petsc4py's Vec, Mat (CSR access of the bordered matrix), SNES, KSP 
 """
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import ufl
 from dolfinx import cpp as _cpp, fem, io
@@ -16,6 +18,19 @@ from dolfinx.fem import petsc as fem_petsc
 from petsc4py import PETSc
 
 ScalarType = PETSc.ScalarType
+# 0.7+: fem.functionspace, basix.ufl elements (ufl.VectorElement is gone), geometry.bb_tree
+_NEW_API = hasattr(fem, "functionspace")
+# 0.6+: fem.form(..., jit_options=) (was jit_params=)
+_JIT_OPTIONS = "jit_options" in inspect.signature(fem.form).parameters
+
+
+def _cpp_object(obj):
+    """The C++ object of a form or mesh: 0.9 wraps both (obj._cpp_object); 0.5.2 wraps a mesh
+    (obj._mesh) and subclasses a form (the form is its own C++ object)."""
+    for name in ("_cpp_object", "_mesh"):
+        if hasattr(obj, name):
+            return getattr(obj, name)
+    return obj
 
 
 # --- meshes ------------------------------------------------------------------------------------
@@ -46,6 +61,9 @@ def gdim(mesh) -> int:
 def p1_space(mesh, components: int = 1):
     """Continuous P1 space: scalar (components=1) or `components` P1 fields blocked per node
     (0.7+: fem.functionspace(mesh, ("Lagrange", 1, (components,))))."""
+    if _NEW_API:
+        return fem.functionspace(mesh, ("Lagrange", 1) if components == 1
+                                 else ("Lagrange", 1, (components,)))
     if components == 1:
         return fem.FunctionSpace(mesh, ("CG", 1))
     element = ufl.VectorElement("CG", mesh.ufl_cell(), 1, dim=components)
@@ -115,7 +133,9 @@ def dof_coordinates(V) -> np.ndarray:
 
 
 def cell_dofs_array(V) -> np.ndarray:
-    return V.dofmap.list.array
+    """The dofs of all local cells, one cell after the other (0.8+: V.dofmap.list is a 2-d array)."""
+    dofs = V.dofmap.list
+    return dofs.ravel() if isinstance(dofs, np.ndarray) else dofs.array
 
 
 def values(u) -> np.ndarray:
@@ -145,6 +165,8 @@ def interpolate(u, expr_or_function):
 
 # --- forms and assembly ---------------------------------------------------------------------
 def form(a, jit_params: dict | None = None):
+    if _JIT_OPTIONS:
+        return fem.form(a, jit_options=jit_params or {})
     return fem.form(a, jit_params=jit_params or {})
 
 
@@ -176,6 +198,7 @@ def gauss_measure(mesh, degree: int):
 def assemble_scalar_local(M) -> float:
     """Rank-local value of a compiled functional; callers must allreduce.  (The C++ assembler
     directly: the Python wrapper costs as much as assembling a 1-D band.)"""
+    M = _cpp_object(M)
     return float(_cpp.fem.assemble_scalar(M, _cpp.fem.pack_constants(M),
                                           _cpp.fem.pack_coefficients(M)))
 
@@ -199,6 +222,7 @@ def assemble_vector_into(b: PETSc.Vec, L):
 def _assemble_vector_array(array: np.ndarray, L):
     """array (owned and ghost entries) <- the local contributions to L."""
     array.fill(0.0)
+    L = _cpp_object(L)
     _cpp.fem.assemble_vector(array, L, _cpp.fem.pack_constants(L), _cpp.fem.pack_coefficients(L))
 
 
@@ -237,8 +261,7 @@ def cell_diameters(mesh) -> np.ndarray:
     from dolfinx import cpp
     tdim = mesh.topology.dim
     n = mesh.topology.index_map(tdim).size_local
-    return cpp.mesh.h(getattr(mesh, "_mesh", mesh), tdim,
-                      np.arange(n, dtype=np.int32))
+    return cpp.mesh.h(_cpp_object(mesh), tdim, np.arange(n, dtype=np.int32))
 
 
 def cell_midpoints(mesh) -> np.ndarray:
@@ -259,8 +282,12 @@ def rectangle_mesh(comm, x0, y0, x1, y1, nx: int, ny: int):
 def first_colliding_cells(mesh, points: np.ndarray) -> np.ndarray:
     """For each point (n, 3), a local cell containing it, or -1 (0.7+: bb_tree(mesh, tdim))."""
     from dolfinx import geometry
-    tree = geometry.BoundingBoxTree(mesh, mesh.topology.dim)
-    candidates = geometry.compute_collisions(tree, points)
+    if _NEW_API:
+        tree = geometry.bb_tree(mesh, mesh.topology.dim)
+        candidates = geometry.compute_collisions_points(tree, points)
+    else:
+        tree = geometry.BoundingBoxTree(mesh, mesh.topology.dim)
+        candidates = geometry.compute_collisions(tree, points)
     cells = geometry.compute_colliding_cells(mesh, candidates, points)
     out = np.full(len(points), -1, dtype=np.int32)
     for i in range(len(points)):

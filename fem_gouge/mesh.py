@@ -15,6 +15,7 @@ x[1] on a 2-D layer (see `y_axis`).
 """
 from __future__ import annotations
 
+import signal
 from importlib import resources
 from pathlib import Path
 
@@ -53,6 +54,10 @@ class _Gmsh:
     """gmsh initialised quietly on this rank for the duration of a with-block."""
 
     def __enter__(self):
+        # gmsh sets SIGINT to SIG_DFL (4.8: when imported; 4.13: in initialize()); 4.13's finalize()
+        # never puts the old handler back (initialize() assigns prev_interrupt_handler without
+        # `global`), so the handler is saved and restored here.
+        self.sigint = signal.getsignal(signal.SIGINT)
         import gmsh
         self.gmsh = gmsh
         is_initialized = getattr(gmsh, "isInitialized", None)   # gmsh >= 4.9
@@ -64,9 +69,13 @@ class _Gmsh:
         return gmsh
 
     def __exit__(self, *exc):
-        self.gmsh.model.remove()
-        if self.owner:
-            self.gmsh.finalize()
+        try:
+            self.gmsh.model.remove()
+            if self.owner:
+                self.gmsh.finalize()
+        finally:
+            if self.sigint is not None:
+                signal.signal(signal.SIGINT, self.sigint)
 
 
 def interval_mesh(comm=MPI.COMM_WORLD, L: float = 1.0, h_min: float = 2e-3, h_max: float = 2e-2,

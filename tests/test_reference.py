@@ -74,9 +74,10 @@ def test_homogeneous_limit(name):
                            profile_strains=(0.2, 0.5))
     ode = R.solve_homogeneous(scn, rtol=1e-11, atol=1e-14, strains=strains)
     assert fv.success
-    # spatially uniform, exactly (every cell evaluates the same numbers; the stencil gives 0)
+    # spatially uniform to round-off (exactly 0 with SciPy 1.10; an ulp or two with 1.15)
     for p in fv.profiles.values():
-        assert np.ptp(p["chi"]) == 0.0 and np.ptp(p["a"]) == 0.0
+        for v in (p["chi"], p["a"]):
+            assert np.ptp(v) <= 4 * np.spacing(np.max(np.abs(v)))
     assert np.max(np.abs(fv.stress - ode.stress)) / np.max(ode.stress) < 1e-6
     assert np.max(np.abs(fv.chi_center - ode.chi)) / np.max(ode.chi) < 1e-6
     assert np.max(np.abs(fv.a_center / ode.a - 1)) < 1e-6

@@ -20,7 +20,7 @@ if [ $# -gt 0 ] && [ "$1" != "--" ]; then src=$1; shift; fi
 [ "$(id -u)" -eq 0 ] || { echo "debian13: needs root (debootstrap, chroot, mount)" >&2; exit 2; }
 git -C "$src" rev-parse --verify -q HEAD >/dev/null || { echo "debian13: $src: no git HEAD" >&2; exit 2; }
 
-cache=${FEM_GOUGE_CACHE:-$HOME/.cache/fem_gouge}
+cache=${FEM_GOUGE_CACHE:-${HOME:-/root}/.cache/fem_gouge}
 root=$cache/debian13-root
 stamp=$root/.fem_gouge-root-complete
 mirror=${DEBIAN13_MIRROR:-http://deb.debian.org/debian}
@@ -49,12 +49,13 @@ if [ ! -e "$stamp" ]; then
     unmount_all
     rm -rf --one-file-system "$root"
     debootstrap --variant=minbase trixie "$root" "$mirror"
+    took "debootstrap"
     printf '%s\n' "deb $mirror trixie main" "deb $mirror trixie-updates main" \
         "deb http://deb.debian.org/debian-security trixie-security main" > "$root/etc/apt/sources.list"
     in_root apt-get update -q
     in_root apt-get install -y -q --no-install-recommends git make ca-certificates
     touch "$stamp"
-    took "debootstrap + base packages"
+    took "base packages (git, make, ca-certificates)"
 fi
 
 # 2. certificates, pip's configuration, DNS; the Debian packages bootstrap.sh wants
@@ -73,6 +74,7 @@ echo "debian13: $(git -C "$root/opt/fem_gouge" log -1 --format='%h %s' | cut -c1
 took "clone"
 
 # 4. the command, with the kernel file systems mounted for it
+unmount_all                                    # what a killed run may have left
 mount -t proc proc "$root/proc"
 mount --bind /sys "$root/sys"
 mount --bind /dev "$root/dev"
