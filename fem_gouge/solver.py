@@ -27,7 +27,7 @@ Linear solvers (NewtonOptions.linear_solver, the scenario option of the same nam
   factorisation) over (fields, s): the field block J_ff by one hypre BoomerAMG V-cycle, the 1x1
   Schur complement S = J_ss - J_sf J_ff^-1 J_fs (J_ff^-1 that V-cycle) by one GMRES step, which
   is exact for a 1x1 operator.  Memory and work per iteration linear in N, 2-3 iterations per
-  Newton step from 1e4 to 1e6 cells, a step 2-3x cheaper than LU from 1e4 cells on, 1.9x faster
+  Newton step from 1e4 to 1e6 cells, a step 2-5x cheaper than LU from 1e4 cells on, 1.7x faster
   on 2 ranks than on 1 at 1e6 cells (benchmarks/scaling_2d.py, docs/layer.md): the choice for
   2-D layers and parallel runs.  The linear tolerance KRYLOV_RTOL keeps the Newton iterations
   those of the exact solve.
