@@ -34,6 +34,37 @@ def _cpp_object(obj):
 
 
 # --- meshes ------------------------------------------------------------------------------------
+class GmshSession:
+    """gmsh initialised quietly on this rank for the duration of a with-block (the gmsh module
+    inside).  gmsh sets SIGINT to SIG_DFL (4.8: when imported; 4.13: in initialize()), and
+    4.13's finalize() never puts the old handler back (initialize() assigns its
+    prev_interrupt_handler without `global`): the handler is saved and restored here.  4.9+
+    has isInitialized; with 4.8 a session always initialises."""
+
+    def __enter__(self):
+        import signal
+        self._sigint = signal.getsignal(signal.SIGINT)
+        import gmsh
+        self.gmsh = gmsh
+        is_initialized = getattr(gmsh, "isInitialized", None)
+        self._owner = not (is_initialized and is_initialized())
+        if self._owner:
+            gmsh.initialize(readConfigFiles=False)
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("fem_gouge")
+        return gmsh
+
+    def __exit__(self, *exc):
+        import signal
+        try:
+            self.gmsh.model.remove()
+            if self._owner:
+                self.gmsh.finalize()
+        finally:
+            if self._sigint is not None:
+                signal.signal(signal.SIGINT, self._sigint)
+
+
 def model_to_mesh(model, comm, rank: int, gdim: int):
     """dolfinx mesh (and cell, facet tags) from a gmsh model living on `rank` (0.7+: returns the
     same triple; 0.8+: a MeshData named tuple, and gmshio moved arguments)."""

@@ -15,7 +15,6 @@ x[1] on a 2-D layer (see `y_axis`).
 """
 from __future__ import annotations
 
-import signal
 from importlib import resources
 from pathlib import Path
 
@@ -48,34 +47,6 @@ def check_interval_options(L: float, h_min: float, h_max: float, fine_width: flo
         raise ParameterError(f"h_max = {h_max} must not exceed L = {L}")
     if 2.0 * L / h_min > 5e6:
         raise ParameterError(f"h_min = {h_min}: more than 5e6 cells on [-L, L]; refuse")
-
-
-class _Gmsh:
-    """gmsh initialised quietly on this rank for the duration of a with-block."""
-
-    def __enter__(self):
-        # gmsh sets SIGINT to SIG_DFL (4.8: when imported; 4.13: in initialize()); 4.13's finalize()
-        # never puts the old handler back (initialize() assigns prev_interrupt_handler without
-        # `global`), so the handler is saved and restored here.
-        self.sigint = signal.getsignal(signal.SIGINT)
-        import gmsh
-        self.gmsh = gmsh
-        is_initialized = getattr(gmsh, "isInitialized", None)   # gmsh >= 4.9
-        self.owner = not (is_initialized and is_initialized())
-        if self.owner:
-            gmsh.initialize(readConfigFiles=False)
-        gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.model.add("fem_gouge")
-        return gmsh
-
-    def __exit__(self, *exc):
-        try:
-            self.gmsh.model.remove()
-            if self.owner:
-                self.gmsh.finalize()
-        finally:
-            if self.sigint is not None:
-                signal.signal(signal.SIGINT, self.sigint)
 
 
 def interval_mesh(comm=MPI.COMM_WORLD, L: float = 1.0, h_min: float = 2e-3, h_max: float = 2e-2,
@@ -122,7 +93,7 @@ def _mesh_geo(comm, geo: Path, parameters: dict, dim: int):
                              "in fem_gouge/meshes/: is the installation complete?)")
     ok, err = True, ""
     if comm.rank == 0:
-        with _Gmsh() as gmsh:
+        with compat.GmshSession() as gmsh:
             for name, value in parameters.items():
                 gmsh.onelab.setNumber(f"Parameters/{name}", [float(value)])
             try:
@@ -156,7 +127,7 @@ def read_msh(comm, path, gdim: int | None = None, tdim: int | None = None):
             raise ParameterError(err)
         mesh, _, _ = compat.model_to_mesh(None, comm, 0, gdim=g)
         return mesh
-    with _Gmsh() as gmsh:
+    with compat.GmshSession() as gmsh:
         try:
             err, g = _inspect_msh(gmsh, path, gdim, tdim)
         except Exception as exc:  # noqa: BLE001  # every rank must hear the verdict
