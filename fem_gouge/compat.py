@@ -271,6 +271,9 @@ def assemble_matrix_into(A: PETSc.Mat, a):
 # topology names dolfinx writes into XDMF that the XDMF standard (and ParaView's reader of it)
 # spell otherwise
 XDMF_TOPOLOGY_NAMES = {"PolyLine": "Polyline"}
+# the XInclude namespace as dolfinx writes it: 0.5.2 the standard's http://, 0.9 https:// (which
+# no XInclude processor knows)
+XDMF_XINCLUDE_NAMESPACES = ("http://www.w3.org/2001/XInclude", "https://www.w3.org/2001/XInclude")
 
 
 class XDMFWriter:

@@ -431,7 +431,20 @@ class FieldWriter:
         self.close()
 
 
-XINCLUDE = "http://www.w3.org/2001/XInclude"
+XINCLUDE = "http://www.w3.org/2001/XInclude"      # the XInclude namespace of the standard
+
+
+def _include(step):
+    """The xi:include element of a time step grid, in whichever namespace dolfinx spelled it
+    (compat.XDMF_XINCLUDE_NAMESPACES), moved to the standard one (ParaView's reader knows only
+    that one: with dolfinx 0.9's https spelling it finds no mesh and crashes), or None."""
+    from .compat import XDMF_XINCLUDE_NAMESPACES
+    for namespace in XDMF_XINCLUDE_NAMESPACES:
+        include = step.find(f"{{{namespace}}}include")
+        if include is not None:
+            include.tag = f"{{{XINCLUDE}}}include"
+            return include
+    return None
 
 
 def merge_xdmf_collections(path):
@@ -456,7 +469,7 @@ def merge_xdmf_collections(path):
     for coll in collections:
         for step in coll.findall("Grid"):
             t = step.find("Time").get("Value")
-            entry = times.setdefault(t, {"include": step.find(f"{{{XINCLUDE}}}include"),
+            entry = times.setdefault(t, {"include": _include(step),
                                          "attributes": []})
             entry["attributes"] += step.findall("Attribute")
         domain.remove(coll)
@@ -490,7 +503,7 @@ def append_xdmf(main, segment):
     topology, geometry = mesh_grid.find("Topology"), mesh_grid.find("Geometry")
     collection = _temporal_collection(main_tree.getroot().find("Domain"))
     for step in _temporal_collection(seg_domain).findall("Grid"):
-        include = step.find(f"{{{XINCLUDE}}}include")
+        include = _include(step)
         if include is not None:
             step.remove(include)
         step.insert(0, copy.deepcopy(geometry))
