@@ -35,8 +35,10 @@ ODD = Params(p=40e6, s0=12e6, E=50e9, G=80e6, gamma_G=2.5, rho_G=2600.0, kappa0=
 PARAMS = {"paper": BASE, "no-breakage": NO_BREAKAGE, "tanh": TANH, "noise": NOISE,
           "printed": PRINTED, "vft": VFT, "odd": ODD}
 
-# (s [Pa], chi, a [m]): below yield (s < s0), above it with large and small grains
+# (s [Pa], chi, a [m]): below yield (s < s0), above it with large and small grains; at the
+# low stress the argument of the tanh T is O(1), so that T depends on its factor A there
 STATES = {
+    "low-stress": (1.5e6, 0.1, 1e-4),
     "below-yield": (10e6, 0.06, 1e-4),
     "above-yield-large-a": (20e6, 0.09, 1e-4),
     "above-yield-small-a": (17e6, 0.11, 3e-6),
