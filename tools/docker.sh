@@ -33,6 +33,9 @@ for tool in buildah debootstrap; do
     command -v $tool >/dev/null || { apt-get update -q && apt-get install -y -q $tool; }
 done
 b() { buildah --storage-driver vfs "$@"; }
+mkdir -p "$cache"
+exec 9>"$cache/docker-$release.lock"            # one run at a time per release
+flock -n 9 || { echo "docker.sh: waiting for another run for $release"; flock 9; }
 
 t0=$SECONDS
 took() { echo "docker.sh: $1 took $((SECONDS - t0)) s"; t0=$SECONDS; }
@@ -51,8 +54,9 @@ if [ ! -e "$stamp" ]; then
     rm -rf "$root"/var/lib/apt/lists/* "$root"/dev/* "$root/etc/hostname"
     touch "$stamp"
     took "debootstrap of $release"
+    fresh=1                                   # (re)commit: an image of an older root is stale
 fi
-if ! b inspect --type image "debian:$release" >/dev/null 2>&1; then
+if [ -n "${fresh:-}" ] || ! b inspect --type image "debian:$release" >/dev/null 2>&1; then
     c=$(b from scratch); ctrs+=("$c")
     tar -C "$root" --exclude=./.fem_gouge-root-complete --numeric-owner --xattrs -cf - . \
         | tar -C "$(b mount "$c")" --numeric-owner --xattrs -xpf -
@@ -65,15 +69,19 @@ fi
 # 2. the image, from a clean clone of HEAD; the CA bundle and pip.conf only as read-only mounts
 git clone -q --no-hardlinks "$here" "$tmp/src"
 echo "docker.sh: building fem_gouge:$release from $(git -C "$tmp/src" log -1 --format='%h %s' | cut -c1-80)"
-printf '[global]\ncert = /run/fem_gouge-build/ca-certificates.crt\n' > "$tmp/pip.conf"
-mounts=(-v "$ca:/run/fem_gouge-build/ca-certificates.crt:ro" -v "$tmp/pip.conf:/etc/pip.conf:ro")
+# One directory, mounted where pip reads a site-wide pip.conf: a file mount point would be left
+# in the image as an empty file (buildah 1.28), this leaves an empty /etc/xdg/pip.
+mkdir "$tmp/pip"
+cp "$ca" "$tmp/pip/ca-certificates.crt"
+printf '[global]\ncert = /etc/xdg/pip/ca-certificates.crt\n' > "$tmp/pip/pip.conf"
+mounts=(-v "$tmp/pip:/etc/xdg/pip:ro")
 old=$(b images -q "fem_gouge:$release" 2>/dev/null || true)
 b bud --isolation chroot --pull-never "${mounts[@]}" --build-arg "DEBIAN_RELEASE=$release" \
     -t "fem_gouge:$release" "$tmp/src"
 new=$(b images -q "fem_gouge:$release")
 [ -n "$old" ] && [ "$old" != "$new" ] && { b rmi "$old" >/dev/null || true; }   # the replaced build
 took "build of fem_gouge:$release"
-b images "debian:$release" "fem_gouge:$release"
+b images --format '{{.Name}}:{{.Tag}} {{.ID}} {{.Size}}' | grep -E "/(debian|fem_gouge):$release "
 
 # 3. the README's commands in the image
 c=$(b from --pull-never "fem_gouge:$release"); ctrs+=("$c")
