@@ -35,14 +35,10 @@ TIMES = ("setup_s", "solve_s", "solve_cpu_s")
 def case(names, repeats: int) -> dict:
     """This stack's default rows (in a process of its own): {name: row with its series}."""
     import work_precision as wp
-    from fem_gouge import output, runner
+    from fem_gouge import output
     out = {"versions": output.versions(), "rows": {}}
     for name in names:
-        scn = wp.base_scenario(name)
-        row = wp.run_fem(scn, None, repeats)
-        series, _ = runner.simulate(scn)
-        row["series"] = {c: series[c].tolist() for c in ("strain", "stress")}
-        out["rows"][name] = row
+        out["rows"][name] = wp.run_fem(wp.base_scenario(name), None, repeats, keep_series=True)
     return out
 
 

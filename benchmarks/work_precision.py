@@ -123,8 +123,9 @@ def _fem_label(scn) -> str:
                                             if scn.solver.fixed_dt else ""))
 
 
-def run_fem(scn, truth, repeats: int) -> dict:
-    """fem_gouge on scn: medians of setup and solve time over `repeats`, counts, errors."""
+def run_fem(scn, truth, repeats: int, keep_series: bool = False) -> dict:
+    """fem_gouge on scn: medians of setup and solve time over `repeats`, counts, errors (and the
+    last repeat's strain and stress series as lists, if keep_series)."""
     label = _fem_label(scn)
     check_injected(label)
     runner.build_problem(scn)                       # warm-up: JIT cache, gmsh
@@ -161,6 +162,8 @@ def run_fem(scn, truth, repeats: int) -> dict:
     row.update({f"{n}@{g:g}": v for (n, g), v in values.items()})
     if truth is not None:
         row.update(errors(strain, series["stress"], values, truth))
+    if keep_series:
+        row["series"] = {c: series[c].tolist() for c in ("strain", "stress")}
     return row
 
 

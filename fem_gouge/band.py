@@ -166,10 +166,6 @@ class BandProblem:
     def profile(self) -> dict:
         return self.outputs.profile()
 
-    @property
-    def energy(self):
-        return self.outputs.energy
-
     def field_writer(self, path):
         from .output import FieldWriter
         return FieldWriter(self.comm, self.mesh, self.output_fields, path)

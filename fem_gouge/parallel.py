@@ -43,27 +43,20 @@ def launcher_rank() -> int:
 
 
 class SerialComm:
-    """The calls of an mpi4py communicator that fem_gouge makes, on one process: MPI.COMM_SELF
-    without loading MPI."""
+    """The calls of an mpi4py communicator that fem_gouge makes on a serial problem's comm (the
+    checkpoint's gather, bcast and scatter; everything else asks size first), on one process:
+    MPI.COMM_SELF without loading MPI."""
 
     rank, size = 0, 1
 
     def bcast(self, obj, root=0):
         return obj
 
-    def allreduce(self, obj, op=None):
-        return obj
-
     def gather(self, obj, root=0):
         return [obj]
 
-    allgather = gather
-
     def scatter(self, parts, root=0):
         return parts[0]
-
-    def barrier(self):
-        pass
 
 
 SELF = SerialComm()
