@@ -5,15 +5,18 @@
 
 Target (issue "One owner per concern", item 8): the wall time of the whole process
 `fem-gouge run disorder-limited --out DIR --force --quiet` at most TARGET = 1.5 x that of the
-import floor `python -c "import dolfinx, gmsh, mpi4py.MPI"` (what any run must load).
+import floor `python -c "import dolfinx, gmsh, mpi4py.MPI"` (what any run must load).  The default run draws no
+figures since they were measured to cost more than the whole margin (matplotlib's import ~0.3 s
+and drawing the four PNGs ~0.35 s against a 0.5 x floor ~0.5 s budget): they are drawn by
+`run --plots` or afterwards by `fem-gouge plot DIR`.
 
 Method: each command is a fresh process (`python -c ...` and `python -m fem_gouge.cli run ...`,
 the same interpreter, cwd a temporary directory, this checkout's fem_gouge first on PYTHONPATH),
 timed from fork to exit (wall, time.perf_counter around subprocess.run) and by its CPU time
 (user + system, from RUSAGE_CHILDREN).  The commands alternate within each of --rounds rounds,
 and the order flips every round, so that a varying load on a shared machine hits all alike; the
-medians are compared.  Beside them the same run without its figures (`--set plots=false`) says
-what the figures cost.  One untimed warm-up of each command first: the JIT cache of the forms,
+medians are compared.  Beside them the same run with its figures (`--plots`) and `fem-gouge
+plot DIR` on the finished run say what the figures cost.  One untimed warm-up of each command first: the JIT cache of the forms,
 the byte-code caches (PYTHONDONTWRITEBYTECODE is removed from the children's environment, as an
 installed package has its .pyc files, like the floor's Debian packages) and the OS file cache.
 
@@ -50,7 +53,8 @@ def commands(out: Path) -> dict:
                "--quiet"]
     return {"floor": [py, "-c", "import dolfinx, gmsh, mpi4py.MPI"],
             "run": run_cmd,
-            "run_without_plots": run_cmd + ["--set", "plots=false"]}
+            "run_with_plots": run_cmd + ["--plots"],
+            "plot": [py, "-m", "fem_gouge.cli", "plot", str(out)]}
 
 
 def child_env() -> dict:
@@ -101,9 +105,9 @@ def measure(rounds: int, names: list, log) -> dict:
         rounds=rounds, wall_s=wall, cpu_s=cpu, median_wall_s=med, median_cpu_s=med_cpu,
         ratio=med["run"] / med["floor"], ratio_cpu=med_cpu["run"] / med_cpu["floor"],
         target=TARGET, load_average_1min=load)
-    if "run_without_plots" in med:
-        entry["plots_wall_s"] = med["run"] - med["run_without_plots"]
-        entry["ratio_without_plots"] = med["run_without_plots"] / med["floor"]
+    if "run_with_plots" in med:
+        entry["plots_wall_s"] = med["run_with_plots"] - med["run"]
+        entry["ratio_with_plots"] = med["run_with_plots"] / med["floor"]
     entry["target_met"] = bool(entry["ratio"] <= TARGET)
     return entry
 
@@ -114,7 +118,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=ROUNDS)
     args = parse(ap, argv)
     log = lambda msg: print(msg, flush=True)  # noqa: E731
-    names = ["floor", "run"] if args.smoke else ["floor", "run", "run_without_plots"]
+    names = ["floor", "run"] if args.smoke else ["floor", "run", "run_with_plots", "plot"]
     entry = measure(1 if args.smoke else args.rounds, names, log)
     import dolfinx, gmsh, mpi4py, petsc4py  # noqa: F401,E401  (so that versions() names them)
     from fem_gouge import output
@@ -125,8 +129,9 @@ def main(argv=None) -> int:
     log(f"floor {med['floor']:.2f} s, default run {med['run']:.2f} s (medians of "
         f"{entry['rounds']}): ratio {entry['ratio']:.2f} (CPU {entry['ratio_cpu']:.2f}), target "
         f"{TARGET}: {'met' if entry['target_met'] else 'MISSED'}"
-        + (f"; without plots {med['run_without_plots']:.2f} s (ratio "
-           f"{entry['ratio_without_plots']:.2f})" if "run_without_plots" in med else "")
+        + (f"; with --plots {med['run_with_plots']:.2f} s (ratio "
+           f"{entry['ratio_with_plots']:.2f}), `fem-gouge plot DIR` {med['plot']:.2f} s"
+           if "run_with_plots" in med else "")
         + f"; wrote {args.results}")
     if args.smoke or entry["target_met"]:
         return 0

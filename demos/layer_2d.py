@@ -21,7 +21,8 @@ from fem_gouge import render
 
 out = Path("results/demos/layer_2d")
 scn = fem_gouge.load("layer-2d")
-result = fem_gouge.run(scn, out=out, force=True, quiet=MPI.COMM_WORLD.rank != 0)
+result = fem_gouge.run(scn, out=out, overrides={"plots": True}, force=True,
+                       quiet=MPI.COMM_WORLD.rank != 0)
 
 if MPI.COMM_WORLD.rank == 0:
     s = result.series

@@ -54,6 +54,8 @@ def _run_arguments(args):
         overrides["profiles"] = scenario_mod.parse_value("profiles", args.profiles)
     if args.checkpoint_every is not None:
         overrides["checkpoint_every"] = args.checkpoint_every
+    if args.plots:
+        overrides["plots"] = True
     out = _out_path(args.out, Path("results") / scn.name)
     return scn, overrides, out
 
@@ -76,6 +78,16 @@ def cmd_run(args):
     if not args.quiet and _rank() == 0:
         print(f"{scn.name}: {result.summary['solver']['steps']} steps in "
               f"{result.summary['solver']['wall_time_s']:.1f} s; output in {out}/")
+
+
+def cmd_plot(args):
+    from .runner import plot
+    paths = parallel.agree(parallel.world(), plot, args.directory)   # drawn by rank 0
+    if _rank() == 0:
+        for path in paths:
+            print(path)
+    if signals.STOP.signum is not None:      # a signal while drawing: the figures are whole
+        return signals.STOP.exit_code
 
 
 def cmd_resume(args):
@@ -162,6 +174,8 @@ def main(argv=None) -> int:
     p_run.add_argument("--out", help="output directory (default results/<scenario>)")
     p_run.add_argument("--force", action="store_true", help="replace an existing output directory")
     p_run.add_argument("--quiet", action="store_true", help="no progress output")
+    p_run.add_argument("--plots", action="store_true",
+                       help="draw the PNG figures at the end (same as --set plots=true)")
     p_run.add_argument("--checkpoint-every", type=int, metavar="N",
                        help="write a checkpoint every N steps (one is always written on Ctrl-C)")
     p_run.set_defaults(func=cmd_run)
@@ -179,6 +193,9 @@ def main(argv=None) -> int:
     p_sweep.add_argument("--force", action="store_true")
     p_sweep.add_argument("--quiet", action="store_true")
     p_sweep.set_defaults(func=cmd_sweep)
+    p_plot = sub.add_parser("plot", help="draw the PNG figures of a run from its output directory")
+    p_plot.add_argument("directory", help="the run's output directory")
+    p_plot.set_defaults(func=cmd_plot)
     p_resume = sub.add_parser("resume", help="continue an interrupted run from its checkpoint")
     p_resume.add_argument("directory", help="the run's output directory")
     p_resume.add_argument("--quiet", action="store_true", help="no progress output")
@@ -192,12 +209,12 @@ def main(argv=None) -> int:
     with signals.STOP.handled():
         try:
             parallel.prepare_error_handling()
-            args.func(args)
+            code = args.func(args)     # None: done
         except SystemExit:             # argparse's exit, also from inside agree()
             raise
         except BaseException as exc:
             return _exit(exc)
-    return 0
+    return code or 0
 
 
 if __name__ == "__main__":

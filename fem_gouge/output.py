@@ -276,6 +276,27 @@ def claim_resume(directory: Path) -> Claim:
     return Claim(out, stage, fd, replace=False, was_published=directory != stage)
 
 
+@contextlib.contextmanager
+def locked_run(directory: Path):
+    """Hold the run lock of a published run directory DIR (yielded as its real path) while files
+    are added to it (the figures of `fem-gouge plot`): refused if DIR is not fem_gouge's, or
+    while a run, a resume or a --force replacement holds it."""
+    directory = Path(os.path.realpath(directory))       # also `.` and a symlink to DIR
+    if directory.name.startswith(".") and directory.name.endswith(".partial"):
+        raise ParameterError(f"{directory} is the staging directory of a run that has not "
+                             "ended: resume it (`fem-gouge resume`) or let it finish first")
+    if not is_ours(directory):
+        raise ParameterError(f"{directory} is not a run directory of fem_gouge's (no {MARKER} "
+                             "in it)")
+    fd = _lock(directory)
+    try:
+        if not is_ours(directory):          # replaced between the check and the lock
+            raise ParameterError(f"{directory} was replaced while waiting for its lock")
+        yield directory
+    finally:
+        _unlock(directory, fd)
+
+
 class SeriesWriter:
     """series.csv: one row per accepted step, flushed after each batch of rows (append=True
     continues a file whose header is already there)."""

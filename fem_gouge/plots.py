@@ -12,6 +12,7 @@ matplotlib Axes, also pyplot's (demos/homogeneous.py).
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -217,5 +218,12 @@ def _figure(size, **margins):
 
 
 def _save(fig, path: Path) -> Path:
-    fig.canvas.print_png(path, pil_kwargs={"compress_level": PNG_COMPRESSION})
+    """Write the PNG under a temporary name and rename it into place, so that a figure is never
+    seen half-written (`fem-gouge plot` redraws the figures of a published directory)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        fig.canvas.print_png(tmp, pil_kwargs={"compress_level": PNG_COMPRESSION})
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path

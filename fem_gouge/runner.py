@@ -17,6 +17,7 @@ cannot go on) leaves nothing, except a checkpoint it can be resumed from.
 """
 from __future__ import annotations
 
+import json
 import math
 import shutil
 import time
@@ -338,8 +339,7 @@ def _finish(scn, stepper, stats, claim, series, wall, status, from_file) -> tupl
         summary = _summary(scn, stepper, stats, full, wall, status)
         output.write_json(stage / "summary.json", summary)
         if scn.output.plots and status == "complete":
-            from . import plots
-            plots.plot_run(scn, full, stage, companions=_companions(scn))
+            draw_figures(scn, full, stage)
         claim.publish()
         if status == "complete":
             shutil.rmtree(claim.out / "checkpoint", ignore_errors=True)   # a finished run needs none
@@ -353,6 +353,39 @@ def _save_checkpoint(scn, problem, stepper, stage, comm, wall):
     checkpoint.save(stage / "checkpoint", comm, stepper, problem,
                     {"scenario": scenario_mod.to_options(scn), "series_rows": rows,
                      "wall_time_s": wall})
+
+
+def draw_figures(scn: Scenario, series: dict, directory: Path) -> list[Path]:
+    """The PNG figures of a run of scn with these series (and profiles/ in directory), written
+    into directory (fem_gouge.plots.plot_run); returns their paths."""
+    from . import plots
+    return plots.plot_run(scn, series, directory, companions=_companions(scn))
+
+
+def plot(directory) -> list[Path]:
+    """`fem-gouge plot DIR`: draw the figures of a complete run from its files (summary.json,
+    series.csv, profiles/) into DIR, under the run lock of DIR.  Serial.  An interrupted run is
+    refused: figures of its partial series would stay behind, stale, after its resume."""
+    with output.locked_run(Path(directory)) as out:
+        try:
+            summary = json.loads((out / "summary.json").read_text())
+            record = {"name": summary["scenario"], "kind": summary["kind"],
+                      "description": summary.get("description", ""),
+                      "options": summary["options"]}
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ParameterError(f"{out / 'summary.json'} cannot be read as a run's summary "
+                                 f"({exc})") from None
+        if summary.get("status") != "complete":
+            raise ParameterError(f"{out} holds a run that is {summary.get('status')!r}, not "
+                                 f"complete: finish it first (`fem-gouge resume {directory}`)")
+        scn = scenario_mod.from_options(record)
+        try:
+            series = output.read_series(out / "series.csv")
+        except (OSError, ValueError) as exc:
+            raise ParameterError(f"{out / 'series.csv'} cannot be read ({exc})") from None
+        if not series or len(next(iter(series.values()))) < 2:
+            raise ParameterError(f"{out / 'series.csv'} has fewer than two rows: nothing to plot")
+        return draw_figures(scn, series, out)
 
 
 def _companions(scn: Scenario) -> dict:

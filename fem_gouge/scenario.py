@@ -188,7 +188,8 @@ class OutputOptions:
     profiles: tuple = option((), "-", "1", "-", "write profiles/strain_<value>.csv at these strains "
                          "(those past end_strain are skipped)",
                          bounds=f"(0, {STRAIN_MAX}]", why=STRAIN_WHY)
-    plots: bool = option(True, "-", "-", "-", "write PNG plots at the end of the run", check="any")
+    plots: bool = option(False, "-", "-", "-", "draw the PNG figures at the end of the run "
+                         "(`run --plots`; or afterwards: `fem-gouge plot DIR`)", check="any")
     checkpoint_every: int = option(0, "-", "-", "-", "write a checkpoint every N accepted steps (0: "
                                "only when interrupted)", bounds=f"[0, {COUNT_MAX}]",
                                why="no run takes 1e9 steps")

@@ -30,9 +30,14 @@ def test_run_homogeneous_fast_shows_the_breakage_stress_drop(cli, tmp_path):
     assert summary["columns"] == {c: UNITS[c] for c in HOMOGENEOUS_COLUMNS}
     assert summary["solver"]["steps"] == len(rows) - 1
     assert summary["options"]["kappa0"] == 0.1 and summary["options"]["gdot"] == 10.0
-    for png in ("stress_strain.png", "energy.png", "grain_size.png"):
-        assert (out / png).stat().st_size > 10_000
+    assert not list(out.glob("*.png"))        # figures only when asked for
     assert not (tmp_path / ".fast.partial").exists()
+    r = cli("plot", "fast")
+    assert r.returncode == 0, r.stderr
+    figures = ("stress_strain.png", "energy.png", "grain_size.png")
+    assert r.stdout.split() == [os.path.join(os.path.realpath(out), png) for png in figures]
+    for png in figures:
+        assert (out / png).stat().st_size > 10_000
 
     r0 = cli("run", "homogeneous-fast", "--set", "kappa0=0", "--out", "fast0", "--quiet")
     assert r0.returncode == 0, r0.stderr
@@ -40,6 +45,14 @@ def test_run_homogeneous_fast_shows_the_breakage_stress_drop(cli, tmp_path):
         rows0 = list(csv.DictReader(f))
     with_breakage, without = float(rows[-1]["stress"]), float(rows0[-1]["stress"])
     assert with_breakage < 0.6 * without      # comminution lubricates: ~16 vs ~33 MPa (Fig. 2b)
+
+
+def test_run_plots_draws_the_figures_at_the_end(cli, tmp_path):
+    r = cli("run", "homogeneous-fast", "--set", "end_strain=0.2", "--out", "fast", "--quiet",
+            "--plots")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in (tmp_path / "fast").glob("*.png")) == \
+        ["energy.png", "grain_size.png", "stress_strain.png"]
 
 
 @pytest.mark.parametrize("args, message", [

@@ -44,11 +44,12 @@ INJECT = ROOT / "tests" / "fault_injection.py"
 PY = sys.executable
 MPI_TIMEOUT = 30.0          # every 2-rank case ends within this (a timeout fails the case)
 
-# Cheap runs.  plots=false except where plots are the phase under test (the series are the same).
-FAST = ("homogeneous-fast", "--set", "end_strain=0.1", "--set", "plots=false", "--quiet")
-FAST_PLOTS = ("homogeneous-fast", "--set", "end_strain=0.1", "--quiet")
-BAND = ("disorder-limited", "--set", "end_strain=0.2", "--set", "plots=false", "--quiet")
-SLOW = ("homogeneous-slow", "--set", "plots=false", "--quiet")
+# Cheap runs, without figures (the default) except where they are the phase under test.
+FAST = ("homogeneous-fast", "--set", "end_strain=0.1", "--quiet")
+FAST_PLOTS = (*FAST, "--plots")
+BAND = ("disorder-limited", "--set", "end_strain=0.2", "--quiet")
+SLOW = ("homogeneous-slow", "--quiet")
+FIGURES = ("stress_strain.png", "energy.png", "grain_size.png")
 
 # --- cases that fail until other changes are merged: marked xfail (strict=False) -------------
 # Written before the merge of main (9250719: input hygiene, checkpoint format 3), these failed on
@@ -713,8 +714,7 @@ for _sig, _ref, _code, _step in (("SIGINT", "band", 130, 50), ("SIGTERM", "fast"
     for _phase in ("startup", "steps", "summary", "plots", "publish"):
         _args = {"band": BAND, "fast": FAST}[_ref]
         if _phase == "plots":
-            _args = {"band": ("disorder-limited", "--set", "end_strain=0.2", "--quiet"),
-                     "fast": FAST_PLOTS}[_ref]
+            _args = {"band": (*BAND, "--plots"), "fast": FAST_PLOTS}[_ref]
         early = _phase in ("startup", "steps")
         CASES.append(Case(f"{_sig}-{_phase}", ("run", *_args, "--out", "out"), code=_code,
                           inject=(0, _step, f"{_sig}@{_phase}"),
@@ -763,6 +763,39 @@ _a, _c = racing(("resume", "out", "--quiet"), ("resume", "out", "--quiet"), "out
 CASES.append(Case("two-resumes-racing", action=_a, check=_c, setup=stopped("out"), strict=False))
 
 
+# ---- `fem-gouge plot DIR`: the figures of a finished run, added to its directory ---------------
+def has_figures(name, ref=None):
+    def check(sb, r):
+        is_complete(sb, name, ref)
+        for png in FIGURES:
+            assert (sb.path(name) / png).stat().st_size > 10_000, png
+        assert not list(sb.path(name).glob(".*.tmp")), "temporary figure files left"
+    return check
+
+
+_a, _c = while_held(("run", *BAND, "--out", "out", "--force"), ("plot", "out"), "out", "band")
+CASES += [
+    Case("plot-complete", ("plot", "out"), code=0, setup=earlier("out"),
+         check=has_figures("out", "fast")),
+    Case("plot-via-symlink", ("plot", "res_link"), code=0, out="res",
+         setup=chain(earlier("res"), symlink("res_link", "res")), check=has_figures("res")),
+    Case("plot-foreign-dir", ("plot", "mine"), out=None, says="not a run directory"),
+    Case("plot-cwd", ("plot", "."), out=None, says="not a run directory"),
+    Case("plot-file", ("plot", "paper.tex"), out=None),
+    Case("plot-missing", ("plot", "nowhere"), out=None),
+    Case("plot-staging-dir", ("plot", ".out.partial"), setup=killed("out"),
+         says="staging directory"),
+    Case("plot-interrupted", ("plot", "out"), setup=stopped("out"), says="not complete",
+         check=lambda sb, r: resumes(sb, "out", "band")),
+    Case("plot-summary-garbage", ("plot", "out"),
+         setup=chain(earlier("out"), write("out/summary.json", "{not json")),
+         says="cannot be read"),
+    Case("plot-while-run-holds-lock", action=_a, setup=earlier("out", BAND), strict=False,
+         check=_c, says="being written by another fem-gouge run (pid"),
+    Case("plot-SIGINT", ("plot", "out"), code=130, setup=earlier("out"),
+         inject=(0, 0, "SIGINT@plots"), check=has_figures("out", "fast")),
+]
+
 # ---- MPI, 2 ranks ----------------------------------------------------------------------------
 def _mpi_complete(ref):
     def check(sb, r):
@@ -792,6 +825,10 @@ CASES += [
          check=_mpi_complete("slow")),
     Case("mpi-band", action=mpi("run", *BAND, "--out", "out"), code=0, mpi=True,
          check=_mpi_complete(None)),
+    Case("mpi-plot", action=mpi("plot", "out"), code=0, mpi=True, setup=earlier("out", BAND),
+         check=lambda sb, r: (all_ranks(0)(sb, r), has_figures("out", "band")(sb, r))),
+    Case("mpi-plot-foreign-dir", action=mpi("plot", "mine"), out=None, mpi=True,
+         check=all_ranks(2), says="not a run directory"),
     Case("mpi-raise-on-rank1", action=mpi("run", *BAND, "--out", "out", inject=(1, 30, "raise")),
          code=1, mpi=True, traceback_ok=True, says="planted fault on rank 1"),
     Case("mpi-raise-on-rank0", action=mpi("run", *BAND, "--out", "out", inject=(0, 30, "raise")),
