@@ -105,6 +105,55 @@ def cmd_sweep(args):
         print(f"sweep: table {out / 'sweep.csv'}, map {out / 'regime_map.png'}")
 
 
+def _pairs(items, option: str, parse) -> dict:
+    """{name: parse(text)} from repeated NAME=VALUE items of `option`."""
+    from .params import ParameterError
+    out = {}
+    for item in items or ():
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise ParameterError(f"{option} {item!r}: expected NAME=VALUE")
+        try:
+            out[name.strip()] = parse(text.strip())
+        except ValueError:
+            raise ParameterError(f"{option} {item!r}: cannot read {text.strip()!r}") from None
+    return out
+
+
+def _interval(text: str) -> tuple:
+    lo, sep, hi = text.partition(":")
+    if not sep:
+        raise ValueError(text)
+    return float(lo), float(hi)
+
+
+def cmd_fit(args):
+    from . import calibrate, scenario as scenario_mod
+    from .params import ParameterError
+    if parallel.world().size > 1:
+        raise parallel.mark_collective(ParameterError(
+            "fit runs the model serially, one run per evaluation; start it without mpirun"))
+    data = calibrate.load_data(args.data)
+    scn = scenario_mod.load(args.scenario).with_options(**_parse_sets(args.set))
+    out = _out_path(args.out, Path("results") / f"fit-{Path(args.data).stem}")
+    names = [n.strip() for n in (args.free or "").split(",") if n.strip()]
+    weights = _pairs(args.weight, "--weight", float)
+    sigmas = _pairs(args.sigma, "--sigma", float)
+    log = (lambda *a: None) if args.quiet else (lambda text: print(text, flush=True))
+    result = calibrate.fit(scn, data, names, bounds=_pairs(args.bounds, "--bounds", _interval),
+                           weights=weights, sigmas=sigmas, max_rel_error=args.max_rel_error,
+                           log=log)
+    if args.mcmc:
+        calibrate.sample_posterior(scn, data, result, weights, sigmas, walkers=args.walkers,
+                                   steps=args.steps, burn=args.burn, seed=args.seed, log=log)
+    out = calibrate.write(out, scn, data, result, force=args.force)
+    if not args.quiet:
+        print(result.table())
+        print(f"fit: {result.evaluations} model runs in {result.wall_s:.1f} s; report in {out}/")
+    if result.not_identifiable:
+        raise calibrate.FitError("; ".join(result.not_identifiable) + f" (the report is in {out}/)")
+
+
 def _rank() -> int:
     return parallel.world().rank
 
@@ -179,11 +228,40 @@ def main(argv=None) -> int:
     p_sweep.add_argument("--force", action="store_true")
     p_sweep.add_argument("--quiet", action="store_true")
     p_sweep.set_defaults(func=cmd_sweep)
+    p_fit = sub.add_parser("fit", help="fit parameters to a measured stress-strain curve "
+                           "(docs/calibration.md)")
+    p_fit.add_argument("data", help="CSV file: strain, stress [, stress_sigma, grain_size, "
+                       "grain_size_sigma, volume_strain, volume_strain_sigma]")
+    p_fit.add_argument("--scenario", required=True, help="built-in name or a .toml file")
+    p_fit.add_argument("--free", required=True, metavar="NAMES",
+                       help="the parameters to fit, comma-separated, e.g. kappa0,c0")
+    p_fit.add_argument("--set", action="append", metavar="NAME=VALUE",
+                       help="change an option; a free parameter's value is its start")
+    p_fit.add_argument("--bounds", action="append", metavar="NAME=LO:HI",
+                       help="narrow a free parameter's range (default: its allowed range)")
+    p_fit.add_argument("--weight", action="append", metavar="OBSERVABLE=W",
+                       help="multiply an observable's residuals by W (default 1)")
+    p_fit.add_argument("--sigma", action="append", metavar="OBSERVABLE=S",
+                       help="one uncertainty for every point of an observable without a "
+                            "<observable>_sigma column")
+    p_fit.add_argument("--max-rel-error", type=float, default=1.0, metavar="X",
+                       help="a parameter combination determined to worse than X (relative) is "
+                            "reported as not identifiable (exit code 2; default 1 = 100%%)")
+    p_fit.add_argument("--mcmc", action="store_true",
+                       help="also sample the posterior (emcee) and draw corner.png")
+    p_fit.add_argument("--walkers", type=int, default=0, help="emcee walkers (default 2m+2, >= 8)")
+    p_fit.add_argument("--steps", type=int, default=200, help="emcee steps per walker")
+    p_fit.add_argument("--burn", type=int, default=50, help="steps dropped from each walker")
+    p_fit.add_argument("--seed", type=int, default=0, help="emcee's random seed")
+    p_fit.add_argument("--out", help="output directory (default results/fit-<data file name>)")
+    p_fit.add_argument("--force", action="store_true", help="replace an existing output directory")
+    p_fit.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p_fit.set_defaults(func=cmd_fit)
     p_resume = sub.add_parser("resume", help="continue an interrupted run from its checkpoint")
     p_resume.add_argument("directory", help="the run's output directory")
     p_resume.add_argument("--quiet", action="store_true", help="no progress output")
     p_resume.set_defaults(func=cmd_resume)
-    for p in (p_run, p_sweep, p_resume):
+    for p in (p_run, p_sweep, p_fit, p_resume):
         p.add_argument("--verbose", action="store_true",
                        help="show the log lines of FFCx's just-in-time compilation")
     args = parser.parse_args(argv)

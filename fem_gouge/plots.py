@@ -189,6 +189,38 @@ def plot_run(scn, series: dict, directory: Path, companions: dict | None = None)
     return paths
 
 
+def fit_curves(strain, values: dict, sigma: dict, curves: dict, path: Path) -> Path:
+    """A calibration (fem_gouge.calibrate): each observable's data (with error bars where
+    given) and the best-fit model, one panel each."""
+    labels = {"stress": ("shear stress s (MPa)", MPA), "grain_size": ("grain size a (µm)", 1e6),
+              "volume_strain": ("volume strain ΔV/V₀ (%)", 100.0)}
+    names = list(values)
+    fig = _figure((5.0 * len(names), 4.0), left=0.12 / len(names), wspace=0.3)
+    for i, name in enumerate(names):
+        ax = fig.add_subplot(1, len(names), i + 1)
+        label, unit = labels[name]
+        y = np.asarray(values[name])
+        ok = np.isfinite(y)
+        err = None if name not in sigma else np.asarray(sigma[name])[ok] * unit
+        ax.errorbar(np.asarray(strain)[ok], y[ok] * unit, yerr=err, fmt=".", ms=3, lw=0.6,
+                    color="0.4", label="data")
+        ax.plot(strain, np.asarray(curves[name]) * unit, "r-", label="model, best fit")
+        ax.set_xlabel("shear strain γ")
+        ax.set_ylabel(label)
+        ax.legend(loc="lower left" if name == "volume_strain" else "upper right")
+    return _save(fig, path)
+
+
+def corner_plot(samples, names, best, path: Path) -> Path:
+    """The posterior samples of a calibration as a corner plot (the `corner` package), the
+    best fit marked."""
+    import corner
+    fig = _figure((2.2 * len(names) + 1,) * 2)         # corner sets its own margins
+    corner.corner(np.asarray(samples), labels=list(names), truths=list(best), fig=fig,
+                  quantiles=[0.16, 0.5, 0.84], show_titles=True, title_fmt=".3g")
+    return _save(fig, path)
+
+
 def log_y(ax):
     """A logarithmic y axis with plain labels at 1, 2 and 5 times the powers of ten and no minor
     ticks: matplotlib's default draws ~10 minor ticks per decade (each tick is a few artists, the
