@@ -47,6 +47,16 @@ class FitError(ParameterError):
     a model run that fails); the message says why."""
 
 
+def _interrupted(runs: int):
+    """The RunInterrupted of a fit stopped by SIGINT/SIGTERM (fem_gouge.signals) between two
+    model runs: nothing is kept (the CLI's exit code is the signal's)."""
+    from .runner import RunInterrupted
+    from .signals import STOP
+    exc = RunInterrupted(None, 0.0, STOP.signum)
+    exc.args = (f"fit stopped by a signal after {runs} model runs; nothing was written",)
+    return exc
+
+
 # --- data ---------------------------------------------------------------------------------------
 @dataclass
 class Data:
@@ -64,7 +74,7 @@ class Data:
 
 def load_data(path) -> Data:
     """Read and check a data file (see the module docstring); ParameterError naming the file,
-    the row and the column of what is wrong."""
+    the line and the column of what is wrong."""
     path = Path(path)
     try:
         if path.stat().st_size > MAX_DATA_BYTES:
@@ -73,11 +83,12 @@ def load_data(path) -> Data:
     except (OSError, UnicodeDecodeError) as exc:
         raise ParameterError(f"data file {path}: cannot be read ({exc})") from None
     lines = text.splitlines()
-    comments = [ln[1:].strip() for ln in lines if ln.lstrip().startswith("#")]
-    rows = [r for r in csv.reader(ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#"))]
+    comments = [ln.lstrip()[1:].strip() for ln in lines if ln.lstrip().startswith("#")]
+    rows = [(i + 1, next(csv.reader([ln]))) for i, ln in enumerate(lines)
+            if ln.strip() and not ln.lstrip().startswith("#")]       # (line number, cells)
     if not rows:
         raise ParameterError(f"data file {path}: no header row (expected columns strain, stress)")
-    header = [h.strip() for h in rows[0]]
+    header = [h.strip() for h in rows[0][1]]
     known = ["strain"] + [n + s for n in OBSERVABLES for s in ("", SIGMA)]
     unknown = [h for h in header if h not in known]
     if unknown:
@@ -94,11 +105,11 @@ def load_data(path) -> Data:
     body = rows[1:]
     if not body:
         raise ParameterError(f"data file {path}: no data rows")
+    line_of = np.array([n for n, _ in body])
     table = {h: np.full(len(body), np.nan) for h in header}
-    for i, row in enumerate(body):
-        line = i + 2         # the header is row 1 (comments not counted)
+    for i, (line, row) in enumerate(body):
         if len(row) != len(header):
-            raise ParameterError(f"data file {path}: data row {line} has {len(row)} values, the "
+            raise ParameterError(f"data file {path}: line {line} has {len(row)} values, the "
                                  f"header {len(header)}")
         for h, cell in zip(header, row):
             cell = cell.strip()
@@ -110,7 +121,7 @@ def load_data(path) -> Data:
             except ValueError:
                 x = math.nan
             if not math.isfinite(x):
-                raise ParameterError(f"data file {path}: row {line}, column {h}: {cell!r} is not "
+                raise ParameterError(f"data file {path}: line {line}, column {h}: {cell!r} is not "
                                      "a finite number" + ("" if required else
                                                          " (leave the cell empty if not measured)"))
             table[h][i] = x
@@ -118,8 +129,8 @@ def load_data(path) -> Data:
     bad = np.flatnonzero(np.diff(strain) <= 0)
     if bad.size:
         i = int(bad[0])
-        raise ParameterError(f"data file {path}: strain must increase strictly; row {i + 3} "
-                             f"({strain[i + 1]!r}) follows {strain[i]!r}")
+        raise ParameterError(f"data file {path}: strain must increase strictly; line "
+                             f"{line_of[i + 1]} ({strain[i + 1]!r}) follows {strain[i]!r}")
     if strain[0] < 0:
         raise ParameterError(f"data file {path}: negative strain {strain[0]!r} (the model starts "
                              "at strain 0)")
@@ -131,7 +142,7 @@ def load_data(path) -> Data:
             measured = np.isfinite(values[n])
             if np.any(np.isnan(s[measured])) or np.any(s[measured] <= 0):
                 i = int(np.flatnonzero(measured & ~(s > 0))[0])
-                raise ParameterError(f"data file {path}: row {i + 2}, column {n}{SIGMA}: every "
+                raise ParameterError(f"data file {path}: line {line_of[i]}, column {n}{SIGMA}: every "
                                      f"measured {n} needs an uncertainty > 0")
             sigma[n] = s
     return Data(strain, values, sigma, comments, str(path))
@@ -315,6 +326,9 @@ class Residuals:
         return self.scn.with_options(**{f.name: float(v) for f, v in zip(self.free, values)})
 
     def curves(self, values, extra=()) -> dict:
+        from .signals import STOP
+        if STOP.signum is not None:
+            raise _interrupted(self.evaluations)
         self.evaluations += 1
         return model_curves(self.scenario(values), self.data.strain,
                             tuple(self.observables) + tuple(extra))
@@ -446,6 +460,8 @@ def fit(scn, data: Data, names, bounds=None, weights=None, sigmas=None,
     if n_data <= m:
         raise FitError(f"{data.source}: {n_data} data points for {m} free parameters")
     t0 = time.perf_counter()
+    if log is not None:
+        log(f"fit: {m} parameters to {n_data} data points of {', '.join(res.observables)}")
     start = np.array([f.start for f in free])
     curves = res.curves(start, extra=("flowing",))
     flowing = curves["flowing"] >= FLOW_FRACTION
@@ -545,43 +561,41 @@ def sample_posterior(scn, data: Data, result: FitResult, weights=None, sigmas=No
 
 
 # --- files --------------------------------------------------------------------------------------
-def write(out, scn, data: Data, result: FitResult, force: bool = False, extra: dict | None = None):
-    """DIR/fit.json (the report: fitted values, standard errors, correlations, singular values,
-    the scenario's options, the data's source and comments), DIR/fit.csv (data, model, residual
-    per observable), DIR/fit.png, and with posterior samples DIR/posterior.csv and
-    DIR/corner.png; DIR claimed as a run's (fem_gouge.output.claim_new: never a directory that
-    is not fem_gouge's, an existing one only with force)."""
+def claim(out, force: bool, data: Data):
+    """Claim the output directory of a fit before it starts (fem_gouge.output.claim_new: never
+    a directory that is not fem_gouge's, an existing one only with force)."""
+    from . import output
+    return output.claim_new(Path(out), force, {"fit": data.source})
+
+
+def write(claim, scn, data: Data, result: FitResult) -> Path:
+    """Into the claimed directory (claim): fit.json (the report: fitted values, standard
+    errors, correlations, singular values, the scenario's options, the data's source and
+    comments), fit.csv (data, model, residual per observable), fit.png, and with posterior
+    samples posterior.csv and corner.png; then publish it."""
     from . import output, plots
-    claim = output.claim_new(Path(out), force, {"fit": data.source})
-    try:
-        stage = claim.stage
-        report = dict(scenario=scn.name, data=data.source, data_comments=data.comments,
-                      data_points={n: int(np.isfinite(v).sum()) for n, v in data.values.items()},
-                      **result.summary(), **(extra or {}),
-                      options={k: v for k, v in scn.with_options(
-                          **dict(zip(result.names, map(float, result.values)))).options().items()},
-                      versions=output.versions())
-        output.write_json(stage / "fit.json", report)
-        with open(stage / "fit.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            cols = ["strain"] + [f"{n}{s}" for n in data.values for s in ("", "_model", "_residual")]
-            w.writerow(cols)
-            for i, g in enumerate(data.strain):
-                row = [repr(float(g))]
-                for n, v in data.values.items():
-                    model = float(result.curves[n][i])
-                    row += ["", repr(model), ""] if not np.isfinite(v[i]) else \
-                        [repr(float(v[i])), repr(model), repr(float(v[i]) - model)]
-                w.writerow(row)
-        plots.fit_curves(data.strain, data.values, data.sigma, result.curves, stage / "fit.png")
-        if result.posterior is not None:
-            np.savetxt(stage / "posterior.csv", result.posterior, delimiter=",",
-                       header=",".join(result.names), comments="")
-            plots.corner_plot(result.posterior, result.names, result.values, stage / "corner.png")
-        claim.publish()
-    except BaseException:
-        claim.discard()
-        raise
-    finally:
-        claim.release()
+    stage = claim.stage
+    report = dict(scenario=scn.name, data=data.source, data_comments=data.comments,
+                  data_points={n: int(np.isfinite(v).sum()) for n, v in data.values.items()},
+                  **result.summary(),
+                  options=scn.with_options(**dict(zip(result.names, map(float, result.values))))
+                  .options(), versions=output.versions())
+    output.write_json(stage / "fit.json", report)
+    with open(stage / "fit.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["strain"] + [f"{n}{s}" for n in data.values
+                                 for s in ("", "_model", "_residual")])
+        for i, g in enumerate(data.strain):
+            row = [repr(float(g))]
+            for n, v in data.values.items():
+                model = float(result.curves[n][i])
+                row += ["", repr(model), ""] if not np.isfinite(v[i]) else \
+                    [repr(float(v[i])), repr(model), repr(float(v[i]) - model)]
+            w.writerow(row)
+    plots.fit_curves(data.strain, data.values, data.sigma, result.curves, stage / "fit.png")
+    if result.posterior is not None:
+        np.savetxt(stage / "posterior.csv", result.posterior, delimiter=",",
+                   header=",".join(result.names), comments="")
+        plots.corner_plot(result.posterior, result.names, result.values, stage / "corner.png")
+    claim.publish()
     return claim.out

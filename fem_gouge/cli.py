@@ -140,13 +140,20 @@ def cmd_fit(args):
     weights = _pairs(args.weight, "--weight", float)
     sigmas = _pairs(args.sigma, "--sigma", float)
     log = (lambda *a: None) if args.quiet else (lambda text: print(text, flush=True))
-    result = calibrate.fit(scn, data, names, bounds=_pairs(args.bounds, "--bounds", _interval),
-                           weights=weights, sigmas=sigmas, max_rel_error=args.max_rel_error,
-                           log=log)
-    if args.mcmc:
-        calibrate.sample_posterior(scn, data, result, weights, sigmas, walkers=args.walkers,
-                                   steps=args.steps, burn=args.burn, seed=args.seed, log=log)
-    out = calibrate.write(out, scn, data, result, force=args.force)
+    bounds = _pairs(args.bounds, "--bounds", _interval)
+    claim = calibrate.claim(out, args.force, data)      # refused before the work, not after
+    try:
+        result = calibrate.fit(scn, data, names, bounds=bounds, weights=weights, sigmas=sigmas,
+                               max_rel_error=args.max_rel_error, log=log)
+        if args.mcmc:
+            calibrate.sample_posterior(scn, data, result, weights, sigmas, walkers=args.walkers,
+                                       steps=args.steps, burn=args.burn, seed=args.seed, log=log)
+        out = calibrate.write(claim, scn, data, result)
+    except BaseException:
+        claim.discard()
+        raise
+    finally:
+        claim.release()
     if not args.quiet:
         print(result.table())
         print(f"fit: {result.evaluations} model runs in {result.wall_s:.1f} s; report in {out}/")

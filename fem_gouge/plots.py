@@ -216,8 +216,11 @@ def corner_plot(samples, names, best, path: Path) -> Path:
     best fit marked."""
     import corner
     fig = _figure((2.2 * len(names) + 1,) * 2)         # corner sets its own margins
-    corner.corner(np.asarray(samples), labels=list(names), truths=list(best), fig=fig,
-                  quantiles=[0.16, 0.5, 0.84], show_titles=True, title_fmt=".3g")
+    one = len(names) == 1        # corner 2.3 cannot mark truths on a single panel: done here
+    corner.corner(np.asarray(samples), labels=list(names), truths=None if one else list(best),
+                  fig=fig, quantiles=[0.16, 0.5, 0.84], show_titles=True, title_fmt=".3g")
+    if one:
+        fig.axes[0].axvline(best[0], color="#4682b4")
     return _save(fig, path)
 
 
