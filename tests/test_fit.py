@@ -60,6 +60,38 @@ def test_standard_errors_match_the_chi_square_surface(fitted, data):
             assert float(r @ r) - chi2_min == pytest.approx(1.0, abs=0.15), (i, sign)
 
 
+def test_residuals_are_weighted_and_divided_by_each_points_sigma():
+    d = calibrate.Data(np.array([0.0, 0.1, 0.2]),
+                       {"stress": np.array([1.0, 2.0, 3.0]),
+                        "grain_size": np.array([1e-4, np.nan, 5e-5])},
+                       {"stress": np.array([1.0, 2.0, 4.0])})
+    scn = truth_scenario()
+    res = calibrate.Residuals(scn, d, calibrate.free_parameters(scn, ["c0"]),
+                              weights={"stress": 3.0})
+    r = res.of_curves({"stress": np.array([2.0, 2.0, 2.0]),
+                       "grain_size": np.array([1e-4, 0.0, 1e-4])})
+    rms = np.sqrt((1e-8 + 2.5e-9) / 2)          # grain size: no sigma, scaled by its data's RMS
+    assert np.allclose(r, [3.0, 0.0, -0.75, 0.0, 5e-5 / rms], rtol=1e-14, atol=0)
+    assert not res.absolute
+
+
+def test_stated_uncertainties_are_absolute_and_missing_ones_take_the_scatter(data):
+    """Stress alone, c0 free: doubling the stated sigmas doubles the standard error (absolute:
+    no rescaling by the reduced chi-square); without sigmas the standard error is the one with
+    sigmas times sqrt(chi2/dof) (the scatter taken as the noise)."""
+    scn = truth_scenario(c0=0.0115)
+    stress, sigma = data.values["stress"], data.sigma["stress"]
+
+    def fit(sig):
+        d = calibrate.Data(data.strain, {"stress": stress}, {} if sig is None else {"stress": sig})
+        return calibrate.fit(scn, d, ["c0"])
+    given, doubled, none = fit(sigma), fit(2 * sigma), fit(None)
+    assert given.absolute and doubled.absolute and not none.absolute
+    assert doubled.stderr[0] == pytest.approx(2 * given.stderr[0], rel=1e-3)
+    assert none.stderr[0] == pytest.approx(
+        given.stderr[0] * np.sqrt(given.chi2 / given.dof), rel=1e-2)
+
+
 def test_no_data_in_the_flow_regime_is_refused(data):
     scn = truth_scenario(**START)
     elastic = calibrate.Data(data.strain[:10], {"stress": data.values["stress"][:10]},
@@ -93,6 +125,7 @@ def write(tmp_path, text, name="d.csv"):
     ("# only comments\n", "no header row"),
     ("strain,stress\n", "no data rows"),
     ("strain,stress\n0,1\n0.2,2\n0.1,3\n", "strain must increase strictly; line 4 (0.1) follows 0.2"),
+    ("strain,stress\n0,1\n0.1,2\n0.1,3\n", "strain must increase strictly; line 4 (0.1) follows 0.1"),
     ("# c\nstrain,stress\n0,1\n0.1,nan\n", "line 4, column stress: 'nan' is not a finite number"),
     ("strain,stress\n0,1\n0.1,\n", "line 3, column stress: '' is not a finite number"),
     ("strain,stress,grain_size\n0,1,x\n", "line 2, column grain_size: 'x' is not a finite number "
