@@ -520,7 +520,8 @@ def sample_posterior(scn, data: Data, result: FitResult, weights=None, sigmas=No
     affine-invariant ensemble (s2 = 1 with the data's uncertainties, else the best fit's
     reduced chi-square), walkers (default 2 m + 2, at least 8) started in a small ball around
     the best fit; the first `burn` steps of each walker are dropped.  A model run that fails
-    counts as zero probability.  Returns result with posterior and acceptance set."""
+    counts as zero probability.  Returns result with posterior and acceptance set, its model
+    runs and wall time added to the fit's."""
     import emcee
     free = result.free
     m = len(free)
@@ -530,6 +531,7 @@ def sample_posterior(scn, data: Data, result: FitResult, weights=None, sigmas=No
                              f"least twice the {m} free parameters")
     if not 0 <= burn < steps:
         raise ParameterError(f"--burn {burn}: expected 0 <= burn < steps ({steps})")
+    t0 = time.perf_counter()
     res = Residuals(scn, data, free, weights, sigmas)
     s2 = 1.0 if result.absolute else result.chi2 / result.dof
     lo, hi = np.array([f.lo for f in free]), np.array([f.hi for f in free])
@@ -557,6 +559,7 @@ def sample_posterior(scn, data: Data, result: FitResult, weights=None, sigmas=No
     result.posterior = sampler.get_chain(discard=burn, flat=True)
     result.acceptance = float(np.mean(sampler.acceptance_fraction))
     result.evaluations += res.evaluations
+    result.wall_s += time.perf_counter() - t0
     return result
 
 
