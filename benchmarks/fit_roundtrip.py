@@ -1,7 +1,7 @@
 """Calibration round trips (issue 14, item 4): data made by the model with known parameters plus
 Gaussian noise of known size are fitted back by fem_gouge.calibrate.fit, 20 seeded trials.
 
-    .venv/bin/python benchmarks/fit_roundtrip.py           # ~4 min on 2 cores: 20 trials
+    .venv/bin/python benchmarks/fit_roundtrip.py           # ~10 min on 2 cores under load: 20 trials
     .venv/bin/python benchmarks/fit_roundtrip.py --smoke   # 2 trials of one parameter (~10 s)
 
 Each trial: homogeneous-fast to strain 0.6 with TRUTH, at 121 strains, noise (seed = the trial's

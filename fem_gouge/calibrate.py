@@ -209,7 +209,7 @@ def model_curves(scn, strains: np.ndarray, observables) -> dict:
     try:
         series, _ = simulate(run)
     except SolverError as exc:
-        raise FitError(f"the model fails at {_values_text(scn)}: {exc}") from None
+        raise FitError(f"the model fails: {exc}") from None
     g = series["strain"]
     columns = {"stress": series["stress"], "volume_strain": series["compaction_work"] / scn.params.p}
     if "a" in series:
@@ -219,9 +219,9 @@ def model_curves(scn, strains: np.ndarray, observables) -> dict:
     return {k: PchipInterpolator(g, columns[k])(strains) for k in observables}
 
 
-def _values_text(scn, names=None) -> str:
+def _values_text(scn, names) -> str:
     opts = scn.options()
-    return ", ".join(f"{n} = {opts[n]:.6g}" for n in (names or ()))
+    return ", ".join(f"{n} = {opts[n]:.6g}" for n in names)
 
 
 # --- free parameters ------------------------------------------------------------------------
@@ -308,7 +308,7 @@ class Residuals:
         self.observables = list(data.values)
         self.masks = {n: np.isfinite(data.values[n]) for n in self.observables}
         self.absolute = True
-        self.scales = {}          # observable -> per-point divisor weight / sigma
+        self.scales = {}          # observable -> per-point factor weight / sigma
         for n in self.observables:
             measured = data.values[n][self.masks[n]]
             if n in data.sigma:
@@ -330,8 +330,15 @@ class Residuals:
         if STOP.signum is not None:
             raise _interrupted(self.evaluations)
         self.evaluations += 1
-        return model_curves(self.scenario(values), self.data.strain,
-                            tuple(self.observables) + tuple(extra))
+        try:
+            return model_curves(self.scenario(values), self.data.strain,
+                                tuple(self.observables) + tuple(extra))
+        except FitError as exc:
+            raise FitError(f"at {_values_text(self.scenario(values), self.names)}: {exc}") from None
+
+    @property
+    def names(self) -> list:
+        return [f.name for f in self.free]
 
     def of_curves(self, curves: dict) -> np.ndarray:
         return np.concatenate([self.scales[n] * (curves[n] - self.data.values[n])[self.masks[n]]
