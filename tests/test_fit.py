@@ -92,6 +92,13 @@ def test_stated_uncertainties_are_absolute_and_missing_ones_take_the_scatter(dat
         given.stderr[0] * np.sqrt(given.chi2 / given.dof), rel=1e-2)
 
 
+def test_a_model_run_that_fails_is_a_fit_error_naming_the_values(data):
+    scn = truth_scenario(dt_min=1e-3)        # the first step (1e-5 s) is below the floor
+    with pytest.raises(calibrate.FitError, match=r"^at kappa0 = 0\.15, c0 = 0\.012: the model "
+                                                 r"fails: .*fell below dt_min"):
+        calibrate.fit(scn, data, ["kappa0", "c0"])
+
+
 def test_no_data_in_the_flow_regime_is_refused(data):
     scn = truth_scenario(**START)
     elastic = calibrate.Data(data.strain[:10], {"stress": data.values["stress"][:10]},
