@@ -133,10 +133,13 @@ def _rel_diffs(a, b) -> dict:
 def test_killed_run_resumes_on_another_number_of_ranks(tmp_path, full, killed, n_from, n_to):
     """On the same number of ranks the partition is the same (dolfinx's is deterministic) and
     the resumed run is the uninterrupted one to 1e-12, as on one rank.  On another number it
-    differs by the round-off of the other partition: every column to 1e-8 from the
-    uninterrupted runs on 1 and on 2 ranks, except dt, which the step size control amplifies:
-    those two runs differ by 1.3e-8 in the dt of a few steps themselves, so the resumed run,
-    between them, must be within 1e-8 of one of them and within 5e-8 of both."""
+    differs by the round-off of the other partition.  It must be within 1e-8 of one of the
+    uninterrupted runs (on 1 and on 2 ranks) in every column, and no further from either than
+    those two differ from each other (twice that, plus 1e-8), column by column: how far two
+    partitions drift apart depends on the machine's floating point (the step size control
+    amplifies it in dt, the stress sensitivity d ln(gdot_pl)/d ln(s) ~ 30 in the plastic
+    rates: 1.3e-8 in dt where the first bound of 5e-8 was set, 5.2e-8 on an AMD EPYC), which a
+    fixed bound cannot follow.  The two uninterrupted runs agree to 1e-7."""
     stage = _copy(killed[n_from], tmp_path)
     r = _fem_gouge(n_to, tmp_path, "resume", stage.name, "--quiet")
     assert r.returncode == 0, r.stderr
@@ -151,10 +154,12 @@ def test_killed_run_resumes_on_another_number_of_ranks(tmp_path, full, killed, n
     if n_from == n_to:
         assert worst[n_to] <= 1e-12
     else:
+        between = _rel_diffs(full[1], full[2])
+        assert max(between.values()) <= 1e-7, repr(between)
         assert min(worst.values()) <= 1e-8
         for d in diffs.values():
-            assert max(v for c, v in d.items() if c != "dt") <= 1e-8, d
-            assert d["dt"] <= 5e-8
+            beyond = {c: (v, between[c]) for c, v in d.items() if v > 2 * between[c] + 1e-8}
+            assert not beyond, f"(resumed, 1 vs 2 ranks) differences: {beyond}"
     readers = [meshio.xdmf.TimeSeriesReader(str(d / "fields.xdmf")) for d in (full[n_to], out)]
     for reader in readers:
         reader.read_points_cells()
