@@ -29,16 +29,18 @@ from .solver import BorderedSolver
 
 
 class BandProblem:
-    """The band (or layer) problem of a Scenario on its mesh (or on `mesh` if given)."""
+    """The band (or layer) problem of a Scenario on its mesh (or on `mesh` if given); runtime:
+    the parameters that enter the forms as Constants (fem_gouge.forms, RUNTIME_PARAMS), so
+    that problems of other values of them reuse the compiled forms (fem_gouge.batch)."""
 
     series_columns = SERIES_COLUMNS
 
-    def __init__(self, scn, comm=MPI.COMM_WORLD, mesh=None):
+    def __init__(self, scn, comm=MPI.COMM_WORLD, mesh=None, runtime=()):
         self.scn, self.P, self.comm = scn, scn.params, comm
         self.mesh = mesh if mesh is not None else mesh_mod.from_options(
             comm, scn.mesh, layer=scn.dim == 2)
         self.L = scn.mesh.L
-        self.forms = fm = BandForms(self.P, self.mesh, scn.loading.gdot)
+        self.forms = fm = BandForms(self.P, self.mesh, scn.loading.gdot, runtime=runtime)
         self.solver = BorderedSolver(fm, scn.solver.newton_options())
         self.bs = compat.block_size(fm.V)
         self.n_f = self.solver.n_f

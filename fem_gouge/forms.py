@@ -29,10 +29,19 @@ positive), and the domain mean <gdot_pl> uses the same vertex rule as the chi so
 spatially uniform state reproduces the 0-D problem exactly).  The diffusion term uses a fixed
 Gauss degree (default 2) so that UFL never estimates a huge degree from exp().  With D0 = 0 no
 diffusion integral is built at all.
+
+Runtime constants (`runtime=`, what fem_gouge.batch uses).  By default every parameter enters the
+UFL as a Python float, so forms of two parameter sets differ and each is JIT-compiled anew.  The
+parameters named in `runtime` (a subset of RUNTIME_PARAMS) enter instead as dolfinx Constants:
+the forms of any values then have one signature, compile once and come from the JIT cache for
+the next parameter set.  The generated code reads the value from the Constant where the default
+forms have the literal; the operations are the same, and the series of the band scenarios came
+out bitwise equal to the default forms' (tests/test_batch.py compares them).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from types import SimpleNamespace
 
 import ufl
 from mpi4py import MPI
@@ -43,6 +52,11 @@ from .numerics import complex_step
 from .params import Params, ParameterError
 
 DIFFUSION_DEGREE = 2
+# Params fields that may enter the forms as Constants: those the laws only multiply, divide and
+# compare inside UFL.  Not p and rho_G (tau(a) takes np.sqrt of them), rho (a Python branch on
+# rho == 0) or the vft_* constants (np.log).  kappa0 and D0 also decide what is built
+# (evolve_a, the diffusion integral), from their float values.
+RUNTIME_PARAMS = ("kappa0", "R0", "c0", "chi_hat0", "eps0", "eps_Z", "s0", "gamma_G", "E", "D0")
 
 
 def chi_rate_strong(P: Params, s, chi, a):
@@ -78,6 +92,7 @@ class BandForms:
     evolve_s      s is an unknown (default True; False freezes s, e.g. for manufactured solutions)
     chi_extra     UFL source added to the chi equation (manufactured solutions), vertex rule
     diffusion_degree  Gauss degree of the diffusion integral
+    runtime       names of RUNTIME_PARAMS that enter the forms as Constants (see module)
 
     Attributes used by the solver and the problems: V, u (the new state), u_n (the base of the
     step; Functions on V), s, s_n, dt (Constants: new stress, its base, h), chi, a (UFL, at the new state), F, J (field residual and Jacobian), and
@@ -88,7 +103,7 @@ class BandForms:
 
     def __init__(self, P: Params, mesh, gdot: float, *, evolve_a: bool | None = None,
                  a_given=None, evolve_s: bool = True, chi_extra=None,
-                 diffusion_degree: int = DIFFUSION_DEGREE):
+                 diffusion_degree: int = DIFFUSION_DEGREE, runtime=()):
         self.P, self.mesh, self.gdot = P, mesh, float(gdot)
         self.comm = compat.mesh_comm(mesh)
         self.evolve_a = (P.kappa0 > 0) if evolve_a is None else bool(evolve_a)
@@ -106,6 +121,12 @@ class BandForms:
         self.s_n = compat.constant(mesh, 0.0)
         self.dt = compat.constant(mesh, 1.0)
         self.y = ufl.SpatialCoordinate(mesh)[y_axis(mesh)]
+        unknown = sorted(set(runtime) - set(RUNTIME_PARAMS))
+        if unknown:
+            raise ParameterError(f"runtime = {', '.join(unknown)}: only {', '.join(RUNTIME_PARAMS)} "
+                                 "can enter the forms as Constants")
+        self.runtime = {name: compat.constant(mesh, getattr(P, name)) for name in runtime}
+        Pu = _with_constants(P, self.runtime)      # the parameters as the UFL sees them
 
         v = ufl.TestFunction(self.V)
         if self.evolve_a:
@@ -121,16 +142,16 @@ class BandForms:
 
         # Residual integrands in terms of S = variable(s), so that d/ds is ufl.diff.
         S = self.s_var = ufl.variable(self.s)
-        g = laws.gdot_pl(P, S, chi, a)
-        lumped = ((chi - chi_n) / dt - laws.chi_source(P, S, chi, a)) * v_chi
+        g = laws.gdot_pl(Pu, S, chi, a)
+        lumped = ((chi - chi_n) / dt - laws.chi_source(Pu, S, chi, a)) * v_chi
         if chi_extra is not None:
             lumped = lumped - chi_extra * v_chi
         if self.evolve_a:
-            lumped = lumped + ((a - a_n) / dt - laws.a_rate(P, S, chi, a)) * v_a
+            lumped = lumped + ((a - a_n) / dt - laws.a_rate(Pu, S, chi, a)) * v_a
         diffusion = None
         if P.D0 > 0:
             a3 = a * a * a           # products, not a**3: the kernels then call pow() nowhere
-            diffusion = ufl.dot(laws.diffusivity_chi(P, a) * ufl.grad(a3 * chi),
+            diffusion = ufl.dot(laws.diffusivity_chi(Pu, a) * ufl.grad(a3 * chi),
                                 ufl.grad(g * v_chi / a3))
         F = lumped * self.dx_v
         if diffusion is not None:
@@ -166,3 +187,14 @@ class BandForms:
         """d s_rate / d <gdot_pl> by a complex step (exact for the affine eq:sdot2)."""
         h = 1e-20 * max(1.0, abs(mean_gdot_pl))
         return float(complex_step(lambda g: laws.s_rate(self.P, self.gdot, g), mean_gdot_pl, h))
+
+
+def _with_constants(P: Params, constants: dict):
+    """P with the fields in constants replaced by those (UFL) values, for the laws; P itself
+    when there are none (the default forms: floats only)."""
+    if not constants:
+        return P
+    view = SimpleNamespace(**{f.name: getattr(P, f.name) for f in fields(P)})
+    for name, c in constants.items():
+        setattr(view, name, c)
+    return view
