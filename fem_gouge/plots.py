@@ -150,6 +150,60 @@ def regime_map(rows: list, path: Path, base=None) -> Path:
     return _save(fig, Path(path))
 
 
+def sensitivity_heatmap(rows: list, parameters: list, observables: list, path: Path,
+                        title: str = "") -> Path:
+    """Sobol' indices (fem_gouge.sensitivity: rows of observable, parameter, S1, ST) as two
+    heat maps, parameters x observables, S1 beside ST; an observable without indices (NaN)
+    is grey."""
+    width = 2 * (1.2 + 0.55 * len(observables))
+    fig = _figure((width, 1.6 + 0.38 * len(parameters)), left=0.9 / width, right=0.98,
+                  bottom=0.36, top=0.9, wspace=0.35)
+    for k, key in enumerate(("S1", "ST")):
+        grid = np.full((len(parameters), len(observables)), np.nan)
+        for r in rows:
+            grid[parameters.index(r["parameter"]), observables.index(r["observable"])] = r[key]
+        ax = fig.add_subplot(1, 2, k + 1)
+        ax.set_facecolor("0.85")
+        ax.imshow(np.clip(grid, 0.0, 1.0), vmin=0.0, vmax=1.0, cmap="viridis", aspect="auto")
+        for (i, j), v in np.ndenumerate(grid):
+            if np.isfinite(v):
+                ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=6,
+                        color="k" if v > 0.5 else "w")
+        ax.set_xticks(range(len(observables)))
+        ax.set_xticklabels(observables, rotation=60, ha="right", fontsize=7)
+        ax.set_yticks(range(len(parameters)))
+        ax.set_yticklabels(parameters if k == 0 else [], fontsize=8)
+        _title(ax, f"{'first-order' if key == 'S1' else 'total'} index {key}"
+               + (f": {title}" if title else ""))
+    return _save(fig, Path(path))
+
+
+def sensitivity_convergence(rows: list, parameters: list, observables: list,
+                            path: Path) -> Path:
+    """The total indices ST of each observable against the number of base points (rows of
+    fem_gouge.sensitivity's convergence table), one panel per observable, one line per
+    parameter with its bootstrap interval."""
+    cols = 4
+    nrows = -(-len(observables) // cols)
+    fig = _figure((3.2 * cols, 2.4 * nrows), left=0.06, right=0.86, bottom=0.08, top=0.95,
+                  wspace=0.3, hspace=0.45)
+    for k, name in enumerate(observables):
+        ax = fig.add_subplot(nrows, cols, k + 1)
+        for p in parameters:
+            pts = sorted((r["n_base"], r["ST"], r["ST_conf"]) for r in rows
+                         if r["observable"] == name and r["parameter"] == p)
+            n, st, conf = (np.array(c, dtype=float) for c in zip(*pts))
+            ax.errorbar(n, st, yerr=conf, marker="o", ms=3, capsize=2, label=p)
+        ax.set_xscale("log", base=2)
+        ax.set_ylim(-0.1, 1.1)
+        ax.set_xlabel("base points N", fontsize=7)
+        ax.tick_params(labelsize=7)
+        _title(ax, f"ST: {name}")
+        if k == cols - 1:
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    return _save(fig, Path(path))
+
+
 def plot_run(scn, series: dict, directory: Path, companions: dict | None = None) -> list[Path]:
     """The PNG figures of one run, into directory; returns their paths."""
     directory = Path(directory)
