@@ -105,6 +105,21 @@ def cmd_sweep(args):
         print(f"sweep: table {out / 'sweep.csv'}, map {out / 'regime_map.png'}")
 
 
+def cmd_sensitivity(args):
+    from .params import ParameterError
+    from .sensitivity import DEFAULT_N, study
+    if parallel.world().size > 1:
+        raise parallel.mark_collective(ParameterError(
+            "sensitivity runs its cases in processes of its own (--jobs); start it without "
+            "mpirun"))
+    out = _out_path(args.out, Path("results") / "sensitivity" / Path(args.scenario).stem)
+    study(args.scenario, out=out, n=DEFAULT_N if args.n is None else args.n, ranges_file=args.ranges,
+          overrides=_parse_sets(args.set), jobs=args.jobs, seed=args.seed, force=args.force,
+          log=(lambda *a: None) if args.quiet else print)
+    if not args.quiet:
+        print(f"sensitivity: indices {out / 'indices.csv'}, heat map {out / 'heatmap.png'}")
+
+
 def _rank() -> int:
     return parallel.world().rank
 
@@ -179,11 +194,29 @@ def main(argv=None) -> int:
     p_sweep.add_argument("--force", action="store_true")
     p_sweep.add_argument("--quiet", action="store_true")
     p_sweep.set_defaults(func=cmd_sweep)
+    p_sens = sub.add_parser("sensitivity", help="Sobol' indices of a band scenario's observables "
+                            "over parameter ranges (SALib; docs/sensitivity.md)")
+    p_sens.add_argument("scenario", nargs="?", default="disorder-limited",
+                        help="band scenario: built-in name or a .toml file")
+    p_sens.add_argument("--n", type=int, default=None,
+                        help="base points N, a power of 2: N x (D + 2) runs for D parameters "
+                             "(default 64)")
+    p_sens.add_argument("--ranges", metavar="FILE",
+                        help="TOML file with a table [ranges] name = [lower, upper] (default: "
+                             "docs/sensitivity.md)")
+    p_sens.add_argument("--jobs", type=int, default=2, help="parallel processes")
+    p_sens.add_argument("--seed", type=int, default=0, help="seed of the scrambled Sobol' "
+                        "sequence and of the bootstrap")
+    p_sens.add_argument("--set", action="append", metavar="NAME=VALUE")
+    p_sens.add_argument("--out", help="output directory (default results/sensitivity/<scenario>)")
+    p_sens.add_argument("--force", action="store_true")
+    p_sens.add_argument("--quiet", action="store_true")
+    p_sens.set_defaults(func=cmd_sensitivity)
     p_resume = sub.add_parser("resume", help="continue an interrupted run from its checkpoint")
     p_resume.add_argument("directory", help="the run's output directory")
     p_resume.add_argument("--quiet", action="store_true", help="no progress output")
     p_resume.set_defaults(func=cmd_resume)
-    for p in (p_run, p_sweep, p_resume):
+    for p in (p_run, p_sweep, p_sens, p_resume):
         p.add_argument("--verbose", action="store_true",
                        help="show the log lines of FFCx's just-in-time compilation")
     args = parser.parse_args(argv)

@@ -38,6 +38,7 @@ import numpy as np
 
 from . import observables, output
 from .params import ParameterError
+from .sweep import check_jobs
 
 # The default ranges: the scenario's own value times these factors (uniform between them).
 # Rate-like constants the paper picked without measurement (kappa0, c0, R0) over a factor 2
@@ -172,6 +173,9 @@ def study(scenario="disorder-limited", out="results/sensitivity", n: int = DEFAU
     """Sample, run, analyse and write DIR (module docstring); returns the rows of indices.csv."""
     from .batch import Batch
     n = check_n(n)
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ParameterError(f"--seed {seed!r}: give a whole number >= 0")
+    check_jobs(jobs)
     batch = Batch(scenario, overrides)
     scn = batch.base
     if scn.dim != 1:
