@@ -63,6 +63,7 @@ trial points with chi <= 0 or a <= 0 (reachable only through such user options).
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -397,12 +398,17 @@ class BorderedSolver:
     def _make_snes(self):
         """SNES newtonls + line search, KSP preonly + LU (PETSc's on one rank, MUMPS on several)
         or, for 'krylov', the solver of _krylov_options.  Options prefix fem_gouge_band<N>_, so
-        PETSc command-line options can still adjust one solver."""
+        PETSc command-line options can still adjust one solver.  The options this solver puts
+        in PETSc's database leave it again: at once after setFromOptions, or, for 'krylov'
+        (whose field-split sub-solvers read theirs when the preconditioner is first set up),
+        when the solver is collected; the database holds at most 512, which a process making
+        many solvers (fem_gouge.batch) would otherwise fill."""
         BorderedSolver._count += 1
         prefix = f"fem_gouge_band{BorderedSolver._count}_"
         o = self.options
         opts = PETSc.Options()
-        opts[prefix + "snes_linesearch_type"] = "basic"
+        ours = [prefix + "snes_linesearch_type"]
+        opts[ours[0]] = "basic"
         snes = PETSc.SNES().create(self.comm)
         snes.setOptionsPrefix(prefix)
         snes.setFunction(self.residual, self.r)
@@ -425,10 +431,15 @@ class BorderedSolver:
         if o.linear_solver == "krylov":      # replaces the LU set above (options database wins)
             for key, value in self._krylov_options().items():
                 opts[prefix + key] = value
+                ours.append(prefix + key)
             if self.has_s:
                 pc.setType("fieldsplit")
                 pc.setFieldSplitIS(*zip(("f", "s"), self.index_sets()))
         snes.setFromOptions()
+        if o.linear_solver == "krylov":
+            weakref.finalize(self, _forget_options, ours)
+        else:
+            _forget_options(ours)
         snes.setLineSearchPreCheck(self._positivity_precheck)
         snes.setErrorIfNotConverged(False)
         return snes
@@ -545,3 +556,11 @@ class BorderedSolver:
 def _reason_name(reason: int) -> str:
     names = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if isinstance(v, int)}
     return f"{names.get(reason, '?')} = {reason}"
+
+
+def _forget_options(names):
+    """Remove these entries from PETSc's options database (those that are there)."""
+    opts = PETSc.Options()
+    for name in names:
+        if opts.hasName(name):
+            opts.delValue(name)

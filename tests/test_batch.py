@@ -59,3 +59,19 @@ def test_bad_option_set_is_refused_before_any_run():
 def test_failed_run_is_reported():
     result = Batch("disorder-limited").run({"fixed_dt": True, "newton_max_it": 1})
     assert result.series is None and "time integration failed" in result.error
+
+
+@pytest.mark.parametrize("linear_solver", ["lu", "krylov"])
+def test_runs_leave_no_petsc_options(linear_solver):
+    """Each band solver's options leave PETSc's database (at most 512 entries): a batch of
+    600 runs in one worker stopped at run ~510 with 'Number of options 512 < max number of
+    options 512' before they did."""
+    import gc
+
+    from petsc4py import PETSc
+    batch = Batch("disorder-limited", {"end_strain": 0.002, "linear_solver": linear_solver})
+    before = set(PETSc.Options().getAll())
+    for _ in range(3):
+        assert batch.run({}).error == ""
+    gc.collect()
+    assert set(PETSc.Options().getAll()) == before
