@@ -156,8 +156,9 @@ def sensitivity_heatmap(rows: list, parameters: list, observables: list, path: P
     heat maps, parameters x observables, S1 beside ST; an observable without indices (NaN)
     is grey."""
     width = 2 * (1.2 + 0.55 * len(observables))
-    fig = _figure((width, 1.6 + 0.38 * len(parameters)), left=0.9 / width, right=0.98,
-                  bottom=0.36, top=0.9, wspace=0.35)
+    height = 1.6 + 0.3 * len(parameters)       # 1.2 in of it for the rotated names below
+    fig = _figure((width, height), left=0.9 / width, right=0.98, bottom=1.2 / height,
+                  top=1 - 0.35 / height, wspace=0.05)
     for k, key in enumerate(("S1", "ST")):
         grid = np.full((len(parameters), len(observables)), np.nan)
         for r in rows:

@@ -3,9 +3,9 @@
 #  1. Debian packages: FEniCSx (dolfinx 0.5.2 on 12, 0.9 on 13) for /usr/bin/python3, gmsh, meshio,
 #     SciPy, matplotlib.  `bootstrap.sh --debs-only` stops after this step (tools/debian13.sh).
 #  2. A virtual environment .venv that sees those system packages.
-#  3. pip packages (pytest, tqdm, pyvista) with numpy pinned to Debian's version, because another
-#     numpy wheel breaks Debian's petsc4py (on bookworm's numpy 1.24, a 2.x wheel: "numpy.dtype
-#     size changed"); trixie's is 2.2.
+#  3. pip packages (pytest, tqdm, pyvista, SALib with pandas) with numpy pinned to Debian's
+#     version, because another numpy wheel breaks Debian's petsc4py (on bookworm's numpy 1.24, a
+#     2.x wheel: "numpy.dtype size changed"); trixie's is 2.2.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
