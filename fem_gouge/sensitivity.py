@@ -194,10 +194,14 @@ def study(scenario="disorder-limited", out="results/sensitivity", n: int = DEFAU
     try:
         log(f"sensitivity {scn.name}: {len(sets)} band runs ({n} base points x "
             f"{len(bounds) + 2}) in {jobs} process(es)")
-        step = max(1, len(sets) // 10)
-        results = batch.map(sets, jobs=jobs, reduce=_observables_and_error,
-                            log=lambda i, total: log(f"  {i}/{total} runs") if i % step == 0
-                            or i == total else None)
+        logged = [0]
+
+        def progress(i, total):               # about every tenth of the runs
+            if i - logged[0] >= total / 10 or i == total:
+                logged[0] = i
+                log(f"  {i}/{total} runs, {time.perf_counter() - t0:.0f} s")
+
+        results = batch.map(sets, jobs=jobs, reduce=_observables_and_error, log=progress)
         wall = time.perf_counter() - t0
         values = {name: np.array([r[0][name] for r in results]) for name in
                   observables.OBSERVABLES}
