@@ -1,6 +1,6 @@
 """Batch throughput: band runs per second of fem_gouge.batch against one CLI process per run.
 
-    .venv/bin/python benchmarks/batch.py            # 200 runs per batch case, 3 CLI runs (~2 min)
+    .venv/bin/python benchmarks/batch.py            # 200 runs per batch case, 3 CLI runs (~2-5 min)
     .venv/bin/python benchmarks/batch.py --smoke    # 4 runs per batch case, 1 CLI run; no target
 
 Target (issue 14 item 1): at least TARGET = 10 runs of the default disorder-limited band per
@@ -17,7 +17,8 @@ Cases, each the default disorder-limited band to strain 0.5 (no files but the CL
   sample_2   the same with the first --runs sets of the default sensitivity sample (varied
              parameters: the runs take more steps), i.e. what `fem-gouge sensitivity` does.
 The 1-min load average before and after is recorded: other users' processes on the 2 cores
-slow every case alike.
+slow every case alike.  So is the CPU time of each batch case (this process and, reaped by
+map, its workers; worker start-up included): 2 / cpu_per_run_s is what 2 idle cores would give.
 
 Writes results.json["batch"] (that key only).  Exit status: 0 the target is met (or --smoke),
 1 a case failed (nothing written), 4 the target is missed (the measurement is written).
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -74,13 +76,18 @@ def batch_case(label: str, sets: list, jobs: int) -> dict:
     batch = Batch(SCENARIO)
     if jobs == 1:
         batch.run({})                            # untimed: mesh, JIT cache
-    t0 = time.perf_counter()
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0, c0 = time.perf_counter(), time.process_time()
     results = batch.map(sets, jobs=jobs)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)   # the workers, reaped by map
+    cpu = time.process_time() - c0 + (after.ru_utime - children.ru_utime) \
+        + (after.ru_stime - children.ru_stime)
     failed = [r.error for r in results if r.error]
     if failed:
         raise CaseFailed(f"{label}: {len(failed)} runs failed: {failed[0]}")
     entry = dict(runs=len(sets), jobs=jobs, wall_s=wall, runs_per_s=len(sets) / wall,
+                 cpu_s=cpu, cpu_per_run_s=cpu / len(sets),
                  median_steps=statistics.median(r.steps for r in results))
     if jobs == 1:
         entry["median_run_s"] = statistics.median(r.wall_time_s for r in results)
