@@ -11,11 +11,13 @@ processes (issue 14 item 1): the engine of `fem-gouge sensitivity` and a calibra
 What is kept, per process: the mesh of each distinct [mesh] table (gmsh runs once) and the
 compiled forms.  A batch builds its band problems with every parameter of
 forms.RUNTIME_PARAMS as a dolfinx Constant, so one JIT compilation serves all their values;
-another parameter (e.g. p or gdot, or kappa0 or D0 crossing 0, which change what the forms
-contain) is compiled in, and each new value of it compiles once, into the JIT cache.  What is
+another parameter the forms contain (e.g. p, rho_G, or kappa0 or D0 crossing 0, which change
+what is built) is compiled in, and each new value of it compiles once, into the JIT cache; one
+they do not contain (gdot, a0, the initial state, the solver options) costs nothing.  What is
 built again for each run: the BandProblem on the kept mesh (the UFL, the solver's matrix and
 SNES, the outputs) and the stepper, ~11 ms against ~110 ms of stepping for the default
-disorder-limited band (benchmarks/batch.py): nothing of one run's state (kept Jacobian, scales,
+disorder-limited band (median of 4 runs at a moment of low load; benchmarks/README.md, "Batch
+throughput", has the profile): nothing of one run's state (kept Jacobian, scales,
 energy, plastic strain) can leak into the next, so a run of a batch is the run `fem-gouge run`
 does with the same options, bitwise (tests/test_batch.py).  No files, no plots.
 
