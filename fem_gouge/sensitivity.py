@@ -32,6 +32,7 @@ import math
 import numbers
 import time
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -130,8 +131,10 @@ def indices(bounds: dict, Y: np.ndarray, seed: int = 0) -> dict:
     out = {"S1": nan, "S1_conf": nan, "ST": nan, "ST_conf": nan, "n": len(blocks)}
     if len(blocks) < 2 or np.ptp(blocks) <= 1e-12 * np.max(np.abs(blocks)):
         return out
-    res = sobol.analyze(problem(bounds), blocks.ravel(), calc_second_order=False,
-                        num_resamples=RESAMPLES, conf_level=CONFIDENCE, seed=seed)
+    with warnings.catch_warnings():      # SALib 1.5 calls pandas.unique on a list
+        warnings.simplefilter("ignore", FutureWarning)
+        res = sobol.analyze(problem(bounds), blocks.ravel(), calc_second_order=False,
+                            num_resamples=RESAMPLES, conf_level=CONFIDENCE, seed=seed)
     out.update({k: np.asarray(res[k], dtype=float) for k in ("S1", "S1_conf", "ST", "ST_conf")})
     return out
 
