@@ -17,7 +17,8 @@ from mpi4py import MPI
 
 from . import compat, laws
 from . import mesh as mesh_mod
-from .energy import ENERGY_COLUMNS, EnergyBudget, local_rates
+from .energy import (BAND_ENERGY_COLUMNS, BAND_INTEGRATED, DIFFUSION, EnergyBudget, diffusion_rate,
+                     local_rates)
 from .layer import x_extent
 from .params import ParameterError
 from .widths import level_set_width
@@ -27,7 +28,7 @@ LOG_ENTRIES = 1_000_000    # and at most this many logged state entries (8 MB)
 OUTPUT_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda")
 LINE_FIELDS = ("chi", "a", "gdot_pl")          # the fields the series are taken from
 SERIES_COLUMNS = ("stress", "chi_center", "a_center", "gdot_pl_center", "a_edge", "mean_gdot_pl",
-                  "band_width", "comminuted_width") + ENERGY_COLUMNS
+                  "band_width", "comminuted_width") + BAND_ENERGY_COLUMNS
 
 
 class AcceptedStep(NamedTuple):
@@ -127,7 +128,7 @@ class BandOutputs:
             self._line, self._nodes = None, SortedNodes(self.comm, y_q, L)
             entries = compat.values(forms.u).size
             self.batch = int(np.clip(LOG_ENTRIES // (2 * entries), 1, SERIES_BATCH))
-        self.energy = EnergyBudget()
+        self.energy = EnergyBudget(BAND_INTEGRATED)
         self._log, self._rows, self._current_row = [], [], None
 
     # --- nodal values -----------------------------------------------------------------------
@@ -197,7 +198,9 @@ class BandOutputs:
         chi, a, g = self._owned(*nodal)
         chi_b, a_b = self._owned(*self._nodal(base))
         adot = (a - a_b) / h[:, None] if self.forms.evolve_a else 0.0
-        rates = local_rates(self.P, s[:, None], chi, a, (chi - chi_b) / h[:, None], adot, g)
+        chidot = (chi - chi_b) / h[:, None]
+        rates = local_rates(self.P, s[:, None], chi, a, chidot, adot, g)
+        rates[DIFFUSION] = diffusion_rate(self.P, s[:, None], chi, a, chidot)
         means = self._domain_means(np.stack([np.broadcast_to(r, g.shape) for r in
                                              rates.values()]))
         totals = self.energy.add_steps(dt, dict(zip(rates, means)))

@@ -178,10 +178,28 @@ def fracture_rate(P: Params, a, adot):
     return -P.gamma_G / (a * a) * adot
 
 
-def compaction_rate(P: Params, chi, a, chidot, adot):
-    """p dV/dt / V0 = p eps_Z [c0 (chidot + 3 chi adot/a) + (2/chi^2) exp(-1/chi) chidot] (Sec. VIII)."""
-    return P.p * P.eps_Z * (P.c0 * (chidot + 3.0 * chi * adot / a)
-                            + 2.0 / (chi * chi) * ops(chi).exp(-1.0 / chi) * chidot)
+def Lambda_rate(P: Params, chi, chidot):
+    """dLambda/dt of the quasi-stationary Lambda = 2 exp(-1/chi) (eq:Lambda_eq):
+    (2/chi^2) exp(-1/chi) dchi/dt."""
+    return 2.0 / (chi * chi) * ops(chi).exp(-1.0 / chi) * chidot
+
+
+def compaction_rate(P: Params, chi, a, chidot, adot, Lambdadot):
+    """Work against the pressure p dV/dt / V0 = p eps_Z [c0 (chidot + 3 chi adot/a) + Lambdadot]
+    (eq:V with C_eff = c0 V0/a^3, X = eps_Z a^3 chi; Sec. VIII).  Lambdadot: dLambda/dt, from
+    Lambda_rate where Lambda is quasi-stationary (the paper's 2/chi^2 exp(-1/chi) chidot)."""
+    return P.p * P.eps_Z * (P.c0 * (chidot + 3.0 * chi * adot / a) + Lambdadot)
+
+
+def heat_rate(P: Params, s, chi, a, gdot_pl, adot):
+    """Heat flux to the reservoir per unit volume, Q/V0 = K p X / V0 (eq:Q with theta = 0), with
+    the transport coefficient K that the chi equation implies (eq:Xdot2 at chi = chi_hat(q),
+    the breakage factor of its chi source):
+        Q/V0 = (chi/chi_hat(q)) s gdot_pl (1 - kappa_chi) - 3 p eps_Z c0 chi adot/a.
+    adot: da/dt as the compaction rate gets it."""
+    ch = chi_hat(P, tau(P, a) * gdot_pl)
+    return (chi / ch * s * gdot_pl * (1.0 - kappa_chi(P, a))
+            - 3.0 * P.p * P.eps_Z * P.c0 * chi * adot / a)
 
 
 def steady_flow_stress_no_breakage(P: Params, gdot: float) -> float:

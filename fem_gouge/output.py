@@ -32,6 +32,7 @@ UNITS = {
     "chi_center": "1", "a_center": "m", "gdot_pl_center": "1/s", "a_edge": "m",
     "mean_gdot_pl": "1/s", "band_width": "m", "comminuted_width": "m",
     "plastic_work": "J/m^3", "fracture_energy": "J/m^3", "compaction_work": "J/m^3", "heat": "J/m^3",
+    "diffusion_work": "J/m^3", "first_law_residual": "J/m^3",
     "dt": "s", "newton_its": "1", "y": "m", "x": "m",
 }
 

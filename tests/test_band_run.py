@@ -52,11 +52,11 @@ def test_band_forms_at_center(run_past_peak):
     assert last["a_center"] < 0.2 * scn.params.a0 and last["a_edge"] == pytest.approx(
         scn.params.a0, rel=1e-2)
     assert 0 < last["band_width"] < 0.5 and last["comminuted_width"] > 0
-    # energies: first law closes, plastic work ~ integral of s d(gamma_pl)
+    # energies (the first law against its prediction: tests/test_energy.py)
     e = last
-    assert e["plastic_work"] > 0 and e["fracture_energy"] > 0
-    assert e["heat"] == pytest.approx(e["plastic_work"] - e["fracture_energy"]
-                                      - e["compaction_work"], rel=1e-12, abs=1e-9)
+    assert e["plastic_work"] > 0 and e["fracture_energy"] > 0 and e["heat"] > 0
+    assert e["first_law_residual"] == (e["plastic_work"] - e["fracture_energy"]
+                                       - e["compaction_work"] - e["heat"])
     assert set(SERIES_COLUMNS) <= set(last) and all(math.isfinite(v) for v in last.values())
     # accumulated plastic strain: its mean = total strain - elastic strain s/G
     mean_pl = np.trapz(p["plastic_strain"], p["y"]) / (2 * scn.mesh.L)

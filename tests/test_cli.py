@@ -8,7 +8,8 @@ import pytest
 from fem_gouge.output import UNITS
 
 HOMOGENEOUS_COLUMNS = ["time", "strain", "stress", "chi", "a", "gdot_pl", "plastic_work",
-                       "fracture_energy", "compaction_work", "heat", "dt", "newton_its"]
+                       "fracture_energy", "compaction_work", "heat", "first_law_residual", "dt",
+                       "newton_its"]
 
 
 def test_list_names_the_scenarios(cli):

@@ -1,8 +1,9 @@
 """Hard cases, fast versions (issue 4): extreme loading rates, initial disorder, perturbation
 sharpness, breakage, diffusion, very coarse meshes and a huge first step, each on a coarse mesh
 past the stress peak.  Every run must complete with chi > 0, 0 < a <= a0, a non-increasing at
-every node, finite fields and the first law closed (fem_gouge.verification.robustness), or stop with a
-runner.SolverError that says what failed and at which strain.  The slow versions (finer meshes,
+every node, finite fields and the first-law residual its prediction to the time-integration
+error (fem_gouge.verification.robustness), or stop with a runner.SolverError that says what
+failed and at which strain.  The slow versions (finer meshes,
 larger strains, both band scenarios) are in benchmarks/hard_cases.py."""
 import math
 
@@ -11,7 +12,8 @@ import numpy as np
 import pytest
 
 from fem_gouge import output, runner, scenario
-from fem_gouge.verification.robustness import check_series, check_step, checked_run, hard_cases
+from fem_gouge.verification.robustness import (check_first_law, check_series, check_step,
+                                                checked_run, hard_cases)
 
 COARSE = dict(end_strain=0.25, profiles=(), output_strains=(), plots=False, h_min=0.05,
               h_max=0.2, rtol=1e-4)
@@ -50,7 +52,8 @@ def test_newton_failure_at_fixed_step_names_the_strain():
 
 
 def test_checks_detect_violations():
-    """The checker itself: a growing a, a <= 0, chi <= 0, NaN and an open first law."""
+    """The checker itself: a growing a, a <= 0, chi <= 0, NaN and a first-law residual off
+    its prediction."""
     y = np.array([-1.0, 0.0, 1.0])
     good = dict(y=y, chi=np.full(3, 0.06), a=np.full(3, 1e-4), gdot_pl=np.zeros(3))
     assert check_step(good, np.full(3, 1e-4), 1e-4, "") == []
@@ -65,10 +68,19 @@ def test_checks_detect_violations():
         "a increased at strain 0.1 at y = 0 (by 1.25e-01 relative)"]
     assert check_step(dict(good, chi=np.array([np.nan, -0.06, 0.06])), None, 1e-4, "") == [
         "non-finite chi ", "chi <= 0  (min -0.06)"]
-    series = dict(plastic_work=np.array([0.0, 10.0]), fracture_energy=np.array([0.0, 1.0]),
-                  compaction_work=np.array([0.0, 2.0]), heat=np.array([0.0, 7.0]))
-    assert check_series(series) == []
-    assert any("first law" in v for v in check_series(dict(series, heat=np.array([0.0, 6.0]))))
+    assert check_series(dict(stress=np.array([1.0, np.inf]))) == ["non-finite series column stress"]
+    # the first-law residual against -p eps_Z Delta<Lambda> - diffusion work: here
+    # -12.5e6 * 1e-4 - 10 = -1260 J/m^3, allowed 0.5 * 1260 + 1e-5 * 1e6 = 640
+    P = scenario.load("disorder-limited").params
+    row = dict(plastic_work=1e6, diffusion_work=10.0)
+    assert check_first_law(P, dict(row, first_law_residual=-1260.0), 1e-4, 0.0, "") == []
+    assert check_first_law(P, dict(row, first_law_residual=-1260.0 + 630.0), 1e-4, 0.0, "") == []
+    assert check_first_law(P, dict(row, first_law_residual=-1260.0 - 650.0), 1e-4, 0.0,
+                           "at strain 0.2") == [
+        "first-law residual -1910 J/m^3 at strain 0.2, the model's -1260 (allowed difference 640)"]
+    assert check_first_law(P, dict(row, first_law_residual=np.nan), 1e-4, 0.0, "") != []
+    # a residual that ignores the Lambda term (a closed budget) fails
+    assert check_first_law(P, dict(row, first_law_residual=0.0), 1e-4, 0.0, "") != []
 
 
 def test_outputs_of_a_hard_case_are_finite(tmp_path):

@@ -36,12 +36,11 @@ def test_grain_size_is_not_an_unknown_without_breakage():
 
 
 @pytest.mark.parametrize("name", ["homogeneous-slow", "homogeneous-fast"])
-def test_first_law_closes_and_fracture_energy_is_the_surface_energy(name):
+def test_fracture_energy_is_the_surface_energy(name):
+    """(The first law: tests/test_energy.py.)"""
     scn = load(name).with_options(end_strain=0.6)
     s, _ = simulate(scn)
     P = scn.params
-    total = s["fracture_energy"] + s["compaction_work"] + s["heat"]
-    np.testing.assert_allclose(total, s["plastic_work"], rtol=1e-12, atol=1e-6)
     # the fracture energy integrates to the new surface energy gamma_G (1/a - 1/a0) (eq:U_G);
     # only the time discretisation separates the two
     surface = P.gamma_G * (1.0 / s["a"][-1] - 1.0 / P.a0)

@@ -290,8 +290,23 @@ def test_s_rate(gdot, mean):
 
 
 # --- the energy budget (Sec. VIII) ----------------------------------------------------------------
+def ref_heat(P, s, chi, a, adot):
+    """eq:Q with theta = 0: Q = K p X, K from eq:Xdot2 at the steady state chi = chi_hat(q) (the
+    paper's formula for K after eq:Xdot2), per unit volume V ~= V0, with X = eps_Z a^3 chi,
+    C_eff = c0 V0 / a^3 and the surface term V0 gamma_G adot/(p a^2) as the chi equation has it,
+    -V0 kappa gdot_pl s / p with the chi source's kappa (eq:chidot; eq:chidot2 printed)."""
+    g = ref_gdot_pl(P, s, chi, a)
+    q = a * math.sqrt(P.rho_G / P.p) * g
+    ch = ref_chi_hat(P, q) if g > 0 else P.chi_hat0
+    V0 = 1.0
+    C_eff = P.c0 * V0 / a ** 3
+    K = ((V0 * (s / P.p) * g - C_eff * P.eps_Z * a ** 3 * (3.0 * adot / a) * ch
+          - V0 * ref_kappa_chi(P, a) * g * s / P.p) / (P.eps_Z * a ** 3 * ch))
+    return K * P.p * P.eps_Z * a ** 3 * chi / V0
+
+
 @pytest.mark.parametrize("state", list(STATES))
-@pytest.mark.parametrize("pname", ["paper", "odd", "no-breakage"])
+@pytest.mark.parametrize("pname", ["paper", "odd", "no-breakage", "printed", "vft"])
 def test_energy_rates(pname, state):
     P = PARAMS[pname]
     s, chi, a = STATES[state]
@@ -306,9 +321,34 @@ def test_energy_rates(pname, state):
     check(laws.fracture_rate(P, a, laws.a_rate(P, s, chi, a)),
           P.kappa0 * math.exp(-p_th / P.p) * g * s, "fracture_rate = kappa gdot_pl s")
     # p dV/dt / V0 ~= p eps_Z [c0 (dchi/dt + 3 (da/dt / a) chi) + (2/chi^2) e^{-1/chi} dchi/dt]
-    want = P.p * P.eps_Z * (P.c0 * (chidot + 3.0 * adot / a * chi)
-                            + 2.0 / chi ** 2 * math.exp(-1.0 / chi) * chidot)
-    check(laws.compaction_rate(P, chi, a, chidot, adot), want, "compaction_rate")
+    Lambdadot = 2.0 / chi ** 2 * math.exp(-1.0 / chi) * chidot
+    check(laws.Lambda_rate(P, chi, chidot), Lambdadot, "Lambda_rate")
+    want = P.p * P.eps_Z * (P.c0 * (chidot + 3.0 * adot / a * chi) + Lambdadot)
+    check(laws.compaction_rate(P, chi, a, chidot, adot, Lambdadot), want, "compaction_rate")
+    check(laws.heat_rate(P, s, chi, a, g, adot), ref_heat(P, s, chi, a, adot), "heat_rate")
+
+
+@pytest.mark.parametrize("state", list(STATES))
+@pytest.mark.parametrize("pname", ["paper", "odd", "printed", "vft", "tanh"])
+def test_first_law_at_a_point(pname, state):
+    """Along the equations of motion (dchi/dt the chi source, da/dt eq:adot3), plastic work
+    minus fracture, compaction and heat is -p eps_Z dLambda/dt, the term of p dV/dt that the
+    derivation of eq:chidot drops, plus (kappa_chi - kappa) s gdot_pl where the chi source's
+    breakage factor is not eq:adot3's (the printed exponent of eq:chidot2)."""
+    P = PARAMS[pname]
+    s, chi, a = STATES[state]
+    g = ref_gdot_pl(P, s, chi, a)
+    adot = ref_a_rate(P, s, chi, a)
+    chidot = ref_chi_source(P, s, chi, a)
+    Lambdadot = 2.0 / chi ** 2 * math.exp(-1.0 / chi) * chidot
+    got = (laws.plastic_work_rate(P, s, g) - laws.fracture_rate(P, a, adot)
+           - laws.compaction_rate(P, chi, a, chidot, adot, Lambdadot)
+           - laws.heat_rate(P, s, chi, a, g, adot))
+    want = -P.p * P.eps_Z * Lambdadot + (ref_kappa_chi(P, a) - ref_kappa(P, a)) * s * g
+    scale = s * g + P.p * P.eps_Z * abs(Lambdadot)
+    assert abs(got - want) <= 1e-12 * scale, (got, want)
+    if g > 0:
+        assert got != 0.0          # the first law does not close by construction
 
 
 @pytest.mark.parametrize("chidot,adot", [(1e-3, -1e-6), (-2e-3, 0.0), (0.0, -5e-7), (4e-2, -3e-5)])
@@ -316,11 +356,12 @@ def test_compaction_rate_terms(chidot, adot):
     """Each term of the compaction rate on its own, with signs: compaction by comminution
     (adot < 0) is negative work, dilation (chidot > 0) positive."""
     for P, chi, a in ((BASE, 0.08, 1e-4), (ODD, 0.11, 5e-6)):
-        want = P.p * P.eps_Z * (P.c0 * (chidot + 3.0 * adot / a * chi)
-                                + 2.0 / chi ** 2 * math.exp(-1.0 / chi) * chidot)
-        check(laws.compaction_rate(P, chi, a, chidot, adot), want, "compaction_rate")
-    assert laws.compaction_rate(BASE, 0.08, 1e-4, 0.0, -1e-6) < 0
-    assert laws.compaction_rate(BASE, 0.08, 1e-4, 1e-3, 0.0) > 0
+        Lambdadot = 2.0 / chi ** 2 * math.exp(-1.0 / chi) * chidot
+        want = P.p * P.eps_Z * (P.c0 * (chidot + 3.0 * adot / a * chi) + Lambdadot)
+        check(laws.compaction_rate(P, chi, a, chidot, adot, Lambdadot), want, "compaction_rate")
+    assert laws.compaction_rate(BASE, 0.08, 1e-4, 0.0, -1e-6, 0.0) < 0
+    assert laws.compaction_rate(BASE, 0.08, 1e-4, 1e-3, 0.0, 0.0) > 0
+    assert laws.compaction_rate(BASE, 0.08, 1e-4, 0.0, 0.0, 1e-6) > 0
 
 
 @pytest.mark.parametrize("P", [BASE, ODD], ids=["paper", "odd"])

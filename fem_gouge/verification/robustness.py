@@ -7,7 +7,9 @@ benchmarks/hard_cases.py).
 
 A run must either complete with, at every accepted step and every node,
     chi > 0,   0 < a <= a0,   a(t_{n+1}) <= a(t_n)  (eq:adot3: da/dt <= 0; to round-off),
-    finite fields and series, and the first law (eq:first_law) closed
+    finite fields and series, and the first-law residual (eq:first_law) the one the model
+    implies, -p eps_Z Delta<Lambda> - diffusion work (fem_gouge.energy.predicted_residual), to
+    the time-integration error (first_law_gap)
 (the node checks but a <= a0 are fem_gouge.problem.violations, the admissibility rule of the
 problems' trial states),
 or stop with runner.SolverError whose message says what failed and at which strain.  Any other
@@ -22,10 +24,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import runner
-from ..energy import ENERGY_COLUMNS
+from ..energy import DIFFUSION, RESIDUAL, predicted_residual
 from ..problem import A_ROUNDOFF, violations
 
-FIRST_LAW_TOL = 1e-9     # |W_pl - U_frac - W_comp - Q| / max(|W_pl|, 1 J/m^3)
+# allowed |first-law residual - predicted|: RTOL of the predicted residual plus ATOL of the plastic
+# work (at least 1 J/m^3).  The time-integration error of the hard cases is up to 6 % of the
+# prediction (32 % with backward Euler, first order); a dropped Lambda-dot term is 100 %, a wrong
+# fracture or compaction rate many times more (docs/model.md, "Energy budget")
+FIRST_LAW_RTOL = 0.5
+FIRST_LAW_ATOL = 1e-5
 
 
 @dataclass
@@ -72,22 +79,38 @@ def check_step(prof: dict, prev_a, a0: float, where: str) -> list:
     return out
 
 
+def mean_Lambda(prof: dict) -> float:
+    """The domain mean of Lambda over a 1-D band profile (sorted by y) by the trapezoidal rule,
+    which on P1 intervals is the vertex rule of the band's own means."""
+    y = np.asarray(prof["y"])
+    return float(np.trapz(prof["Lambda"], y) / (y[-1] - y[0]))
+
+
+def check_first_law(P, row: dict, Lambda_now: float, Lambda_start: float, where: str) -> list:
+    """The first-law residual of a band's series row against the one the model implies
+    (energy.predicted_residual, from the mean Lambda now and at the start), in words."""
+    predicted = predicted_residual(P, Lambda_now, Lambda_start, row[DIFFUSION])
+    allowed = FIRST_LAW_RTOL * abs(predicted) + FIRST_LAW_ATOL * max(abs(row["plastic_work"]), 1.0)
+    if not abs(row[RESIDUAL] - predicted) <= allowed:
+        return [f"first-law residual {row[RESIDUAL]:.6g} J/m^3 {where}, the model's "
+                f"{predicted:.6g} (allowed difference {allowed:.3g})"]
+    return []
+
+
 def check_series(series: dict) -> list:
-    out = [f"non-finite series column {c}" for c, v in series.items()
-           if not np.all(np.isfinite(v))]
-    W, U, C, Q = (np.asarray(series[c]) for c in ENERGY_COLUMNS)
-    gap = np.abs(W - U - C - Q) / np.maximum(np.abs(W), 1.0)
-    if gap.size and gap.max() > FIRST_LAW_TOL:
-        out.append(f"first law not closed: relative gap {gap.max():.2e}")
-    return out
+    return [f"non-finite series column {c}" for c, v in series.items()
+            if not np.all(np.isfinite(v))]
 
 
 def checked_run(scn, every: int = 1) -> Outcome:
-    """Run scn (a band scenario) with runner.simulate, checking every `every`-th accepted step."""
+    """Run scn (a 1-D band scenario) with runner.simulate, checking every `every`-th accepted
+    step."""
+    if scn.dim != 1:
+        raise ValueError(f"checked_run: {scn.name} is not a 1-D band (kind {scn.kind!r})")
     problem = runner.build_problem(scn)
     g = scn.loading.gdot
     a0 = scn.params.a0
-    state = {"prev_a": None, "violations": []}
+    state = {"prev_a": None, "violations": [], "Lambda_start": None}
 
     def checked(info):
         return info.step % every == 0
@@ -96,7 +119,11 @@ def checked_run(scn, every: int = 1) -> Outcome:
         if info is not None and not checked(info):
             return
         prof = problem.profile()
-        v = check_step(prof, state["prev_a"], a0, f"at strain {row['strain']:.6g}")
+        where = f"at strain {row['strain']:.6g}"
+        v = check_step(prof, state["prev_a"], a0, where)
+        if state["Lambda_start"] is None:            # the initial row comes first
+            state["Lambda_start"] = mean_Lambda(prof)
+        v += check_first_law(scn.params, row, mean_Lambda(prof), state["Lambda_start"], where)
         state["violations"] += v
         state["prev_a"] = np.asarray(prof["a"]).copy()
 
