@@ -8,7 +8,8 @@ dependence at large D0.
     .venv/bin/python benchmarks/hard_cases.py --tables   # the tables of benchmarks/README.md
 
 Each case either completes with chi > 0, 0 < a <= a0, a non-increasing at every node (to
-round-off), finite fields and the first law closed, or stops with runner.SolverError naming
+round-off), finite fields and the first-law residual its prediction (robustness.check_first_law),
+or stops with runner.SolverError naming
 what failed and at which strain; the table says which.  Mesh dependence: for the options of
 MESH_CASES the run is repeated on the meshes of MESHES, and the stress peak, a(0) and the band
 width at strain 0.3 are compared with the finest mesh.  Writes results.json["hard_cases"] (or

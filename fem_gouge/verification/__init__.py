@@ -4,7 +4,8 @@
                     problem (SciPy BDF/Radau), its convergence helpers and its CLI
                     (``python -m fem_gouge.verification.reference``)
     robustness.py   the hard-case suite: a band run checked at every accepted step
-                    (admissible states, a <= a0, finite series, the first law)
+                    (admissible states, a <= a0, finite series, the first-law residual
+                    against the one the model implies)
 
 Tests, benchmarks and demos import these; the product (fem_gouge and its CLI) never does.
 They build on the product's shared pieces (fem_gouge.laws, numerics, problem, scenario) so
