@@ -44,7 +44,8 @@ def local_rates(P: Params, s, chi, a, chidot, adot, gdot_pl, Lambdadot=None) -> 
 def diffusion_rate(P: Params, s, chi, a, chidot):
     """The work rate of the diffusion term of eq:Xdot3, p C_eff gdot_pl div(D0 a^2 grad X)/V0
     = p eps_Z c0 (chidot - chi_source) (W/m^3): chidot the step's (source plus diffusion, the
-    vertex rule making the source nodal; fem_gouge.forms)."""
+    vertex rule making the source nodal; fem_gouge.forms), so that it also holds the Newton error
+    of the step's chi equation, as the compaction rate does."""
     return P.p * P.eps_Z * P.c0 * (chidot - laws.chi_source(P, s, chi, a))
 
 

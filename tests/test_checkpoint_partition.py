@@ -115,16 +115,22 @@ def killed(tmp_path_factory, full):
             "other": _killed_run(tmp, 1, "other", every, OTHER)}
 
 
+# columns that are small differences of the energies: their round-off is that of the plastic work
+OF_PLASTIC_WORK = ("first_law_residual", "diffusion_work")
+
+
 def _rel_diffs(a, b) -> dict:
-    """{column: max over the rows of |b - a| / |a|} of the series.csv of two runs."""
+    """{column: max over the rows of |b - a| / |a|} of the series.csv of two runs (for
+    OF_PLASTIC_WORK: / |plastic work of a|)."""
     sa, sb = read_series(a / "series.csv"), read_series(b / "series.csv")
     assert list(sa) == list(sb) and len(sa["time"]) == len(sb["time"])
     out = {}
     for c in sa:
         x, y = np.asarray(sa[c], dtype=float), np.asarray(sb[c], dtype=float)
         d = np.abs(y - x)
-        out[c] = float(np.divide(d, np.abs(x), out=np.where(d > 0, np.inf, 0.0),
-                                 where=x != 0).max())
+        scale = np.abs(np.asarray(sa["plastic_work"], dtype=float) if c in OF_PLASTIC_WORK else x)
+        out[c] = float(np.divide(d, scale, out=np.where(d > 0, np.inf, 0.0),
+                                 where=scale != 0).max())
     return out
 
 
