@@ -19,7 +19,7 @@ import meshio
 import numpy as np
 import pytest
 
-from fem_gouge import checkpoint, scenario
+from fem_gouge import checkpoint, energy, scenario
 from fem_gouge.output import read_series
 from fem_gouge.params import ParameterError
 
@@ -116,7 +116,7 @@ def killed(tmp_path_factory, full):
 
 
 # columns that are small differences of the energies: their round-off is that of the plastic work
-OF_PLASTIC_WORK = ("first_law_residual", "diffusion_work")
+OF_PLASTIC_WORK = (energy.RESIDUAL, energy.DIFFUSION)
 
 
 def _rel_diffs(a, b) -> dict:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fem_gouge import compat, scenario
+from fem_gouge import compat, energy, scenario
 from fem_gouge.band import BandProblem
 from fem_gouge.band_outputs import SERIES_COLUMNS
 from fem_gouge.runner import simulate
@@ -42,7 +42,9 @@ def band():
 def assert_series_close(a, b, rtol):
     assert len(a["t"]) == len(b["t"])
     for key in ("t",) + SERIES_COLUMNS:
-        ref = max(np.abs(a[key]).max(), 1e-300)
+        # the residual and the diffusion work are small differences of the energies
+        of = "plastic_work" if key in (energy.DIFFUSION, energy.RESIDUAL) else key
+        ref = max(np.abs(a[of]).max(), 1e-300)
         err = np.abs(a[key] - b[key]).max()
         assert err <= rtol * ref, (key, err / ref)
 
