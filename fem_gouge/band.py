@@ -11,8 +11,8 @@ BandProblem implements the stepping protocol (fem_gouge.problem.Problem).  Its p
 (fem_gouge.mesh), the forms (fem_gouge.forms: dimension independent), the Newton solver
 (fem_gouge.solver.BorderedSolver, which alone maps the state to the forms and to the Newton
 vector) and the outputs (fem_gouge.band_outputs: series, profiles, fields, energy).  The state
-layout: the locally owned field entries (chi, or chi and a interleaved per node), then s on the
-last rank only.  On a 2-D layer the initial chi carries the perturbation along x
+layout: the locally owned field entries (chi, and a, Lambda, mu where they are unknowns,
+interleaved per node: forms.components), then s on the last rank only.  On a 2-D layer the initial chi carries the perturbation along x
 (fem_gouge.layer) and the series are taken along the mid-line x = W/2.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from mpi4py import MPI
 
-from . import compat, problem
+from . import compat, laws, problem
 from . import layer as layer_mod
 from . import mesh as mesh_mod
 from .band_outputs import SERIES_COLUMNS, AcceptedStep, BandOutputs
@@ -49,14 +49,18 @@ class BandProblem:
         self.t = 0.0
         self._trial = False                  # the Newton iterate is a successful trial state
 
-        # initial state: eq:x_init (on a 2-D layer modulated along x), a = a0, s = s_init
+        # initial state: eq:x_init (on a 2-D layer modulated along x), a = a0, s = s_init;
+        # the transient closure's Lambda, mu from laws.stz_initial
         xy = compat.dof_coordinates(fm.V)[:compat.owned_nodes(fm.V)]
         ini = scn.initial
         fields = np.empty(self.n_f)
-        fields[0::self.bs] = ini.profile(xy[:, mesh_mod.y_axis(self.mesh)], self.L,
-                                         layer_mod.modulation(ini, self.mesh, xy[:, 0]))
+        fields[0::self.bs] = chi0 = ini.profile(xy[:, mesh_mod.y_axis(self.mesh)], self.L,
+                                                layer_mod.modulation(ini, self.mesh, xy[:, 0]))
         if fm.evolve_a:
             fields[1::self.bs] = self.P.a0
+        if fm.transient:
+            i = self.bs - 2                      # Lambda, mu are the last two components
+            fields[i::self.bs], fields[i + 1::self.bs] = laws.stz_initial(self.P, chi0)
         self.set_state(fields, scn.loading.s_init)
 
     # --- the accepted state ------------------------------------------------------------------
@@ -88,9 +92,12 @@ class BandProblem:
         m = np.empty_like(u)
         n, bs = self.n_f, self.bs
         a = u[1:n:bs] if self.forms.evolve_a else 0.0
-        m[0:n:bs], m_a, m[n:] = problem.magnitudes(self.P, u[0:n:bs], a, u[n:])
+        stz = (u[bs - 2:n:bs], u[bs - 1:n:bs]) if self.forms.transient else None
+        m[0:n:bs], m_a, m[n:], *m_stz = problem.magnitudes(self.P, u[0:n:bs], a, u[n:], stz)
         if self.forms.evolve_a:
             m[1:n:bs] = m_a
+        if stz is not None:
+            m[bs - 2:n:bs], m[bs - 1:n:bs] = m_stz
         return m
 
     def error_blocks(self) -> list:
@@ -127,9 +134,12 @@ class BandProblem:
         """'' if the trial state is admissible, else why not (fem_gouge.problem; collective)."""
         u, n, bs = self.solver.fields(), self.n_f, self.bs
         evolve_a = self.forms.evolve_a
+        transient = self.forms.transient
         flags = problem.violations(u[0:n:bs], u[1:n:bs] if evolve_a else None,
                                    self._state[1:n:bs] if evolve_a else None,
-                                   finite=np.isfinite(self.solver.stress()))
+                                   finite=np.isfinite(self.solver.stress())
+                                   and (not transient or np.isfinite(u[bs - 1:n:bs].sum())),
+                                   Lam=u[bs - 2:n:bs] if transient else None)
         if self.comm.size > 1:
             local = np.array(flags, dtype=np.int32)
             flags = np.empty_like(local)

@@ -25,6 +25,7 @@ from .widths import level_set_width
 SERIES_BATCH = 64          # accepted steps whose outputs are computed together, at most
 LOG_ENTRIES = 1_000_000    # and at most this many logged state entries (8 MB)
 OUTPUT_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda")
+STZ_FIELDS = ("m",)        # output fields of the transient closure besides its Lambda
 LINE_FIELDS = ("chi", "a", "gdot_pl")          # the fields the series are taken from
 SERIES_COLUMNS = ("stress", "chi_center", "a_center", "gdot_pl_center", "a_edge", "mean_gdot_pl",
                   "band_width", "comminuted_width") + ENERGY_COLUMNS
@@ -113,7 +114,11 @@ class BandOutputs:
         # nodal unknowns, so they are set from the state without interpolation
         self.Q, nodes = compat.p1_component_space(V)
         self._chi_index = nodes * self.bs
-        self.fields = {name: compat.function(self.Q, name) for name in OUTPUT_FIELDS}
+        comps = forms.components
+        self._stz_index = tuple(nodes * self.bs + comps.index(c) for c in ("Lambda", "mu")) \
+            if forms.transient else None
+        self.field_names = OUTPUT_FIELDS + (STZ_FIELDS if forms.transient else ())
+        self.fields = {name: compat.function(self.Q, name) for name in self.field_names}
         self._values = {name: compat.values(f) for name, f in self.fields.items()}
         self._values["a"][:] = self.P.a0
         self._n_q = compat.owned_nodes(self.Q)
@@ -137,11 +142,16 @@ class BandOutputs:
         return U[:, self._chi_index], (U[:, self._chi_index + 1] if self.forms.evolve_a
                                        else self.P.a0)
 
+    def _nodal_stz(self, U):
+        """The transient closure's (Lambda, mu) at all local nodes of Q in the rows of U, or
+        None (quasi-stationary closure)."""
+        return None if self._stz_index is None else tuple(U[:, i] for i in self._stz_index)
+
     def _nodal_laws(self, s, U):
         """chi, a and gdot_pl (eq:D_pl) at all local nodes of Q for the states in the rows of U
         with stresses s."""
         chi, a = self._nodal(U)
-        return chi, a, laws.gdot_pl(self.P, s[:, None], chi, a)
+        return chi, a, laws.gdot_pl(self.P, s[:, None], chi, a, self._nodal_stz(U))
 
     def _owned(self, *nodal):
         """The owned-node columns of arrays from _nodal or _nodal_laws (a0 stays a number)."""
@@ -156,14 +166,17 @@ class BandOutputs:
             local = self.comm.allreduce(local, op=MPI.SUM)
         return local / self.forms.volume
 
-    def _set_fields(self, chi, a, g):
-        """chi, a, gdot_pl of the output fields from the last rows of _nodal_laws' arrays;
-        Lambda, which only the output needs, in output_fields."""
+    def _set_fields(self, chi, a, g, stz=None):
+        """chi, a, gdot_pl of the output fields from the last rows of _nodal_laws' arrays, and
+        the transient closure's Lambda and m = tanh(mu) from those of _nodal_stz; the
+        quasi-stationary Lambda, which only the output needs, in output_fields."""
         f = self._values
         f["chi"][:] = chi[-1]
         if self.forms.evolve_a:
             f["a"][:] = a[-1]
         f["gdot_pl"][:] = g[-1]
+        if stz is not None:
+            f["Lambda"][:], f["m"][:] = stz[0][-1], np.tanh(stz[1][-1])
 
     # --- steps ------------------------------------------------------------------------------
     def reset(self, stress: float, fields: np.ndarray, plastic_strain=None):
@@ -174,7 +187,7 @@ class BandOutputs:
             self._values["plastic_strain"][:] = plastic_strain
         s = np.array([stress])
         nodal = self._nodal_laws(s, fields[None, :])
-        self._set_fields(*nodal)
+        self._set_fields(*nodal, self._nodal_stz(fields[None, :]))
         self._current_row = self._rows_of(s, *self._owned(*nodal), self.energy.as_dict())
 
     def add(self, step: AcceptedStep):
@@ -197,13 +210,17 @@ class BandOutputs:
         chi, a, g = self._owned(*nodal)
         chi_b, a_b = self._owned(*self._nodal(base))
         adot = (a - a_b) / h[:, None] if self.forms.evolve_a else 0.0
-        rates = local_rates(self.P, s[:, None], chi, a, (chi - chi_b) / h[:, None], adot, g)
+        stz = self._nodal_stz(U)
+        Lambdadot = None if stz is None else \
+            (self._owned(stz[0])[0] - self._owned(self._nodal_stz(base)[0])[0]) / h[:, None]
+        rates = local_rates(self.P, s[:, None], chi, a, (chi - chi_b) / h[:, None], adot, g,
+                            Lambdadot)
         means = self._domain_means(np.stack([np.broadcast_to(r, g.shape) for r in
                                              rates.values()]))
         totals = self.energy.add_steps(dt, dict(zip(rates, means)))
         ps = self._values["plastic_strain"]
         ps[:] = np.cumsum(np.vstack([ps, dt[:, None] * nodal[2]]), axis=0)[-1]
-        self._set_fields(*nodal)
+        self._set_fields(*nodal, stz)
         rows = self._rows_of(s, chi, a, g, totals)
         self._rows.append(rows)
         self._current_row = {c: v[-1:] for c, v in rows.items()}
@@ -250,20 +267,23 @@ class BandOutputs:
         return {c: float(v[0]) for c, v in self._current_row.items()}
 
     def output_fields(self) -> dict:
-        """The fields of OUTPUT_FIELDS, Lambda = 2 exp(-1/chi) (eq:Lambda_eq) brought up to date."""
+        """The fields of field_names (OUTPUT_FIELDS, and STZ_FIELDS with the transient closure)
+        brought up to date; quasi-stationary Lambda = 2 exp(-1/chi) (eq:Lambda_eq)."""
         self.sync()
-        self._values["Lambda"][:] = laws.Lambda(self.P, self._values["chi"])
+        if self._stz_index is None:
+            self._values["Lambda"][:] = laws.Lambda(self.P, self._values["chi"])
         return self.fields
 
     def profile(self) -> dict:
-        """y and the OUTPUT_FIELDS at the nodes sorted by y (2-D: along the mid-line), on every
-        rank."""
+        """y and the fields of field_names at the nodes sorted by y (2-D: along the mid-line), on
+        every rank."""
         self.output_fields()
+        names = self.field_names
         if self._line is not None:
-            return self._line.sample({n: self.fields[n] for n in OUTPUT_FIELDS})
-        allv = self._nodes.along(np.vstack([self._values[n][:self._n_q] for n in OUTPUT_FIELDS]))
+            return self._line.sample({n: self.fields[n] for n in names})
+        allv = self._nodes.along(np.vstack([self._values[n][:self._n_q] for n in names]))
         out = {"y": self._nodes.y}
-        out.update({n: allv[i] for i, n in enumerate(OUTPUT_FIELDS)})
+        out.update({n: allv[i] for i, n in enumerate(names)})
         return out
 
     def checkpoint_state(self, input_nodes: np.ndarray) -> dict:

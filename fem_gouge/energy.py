@@ -17,12 +17,13 @@ from .params import Params
 ENERGY_COLUMNS = ("plastic_work", "fracture_energy", "compaction_work", "heat")
 
 
-def local_rates(P: Params, s, chi, a, chidot, adot, gdot_pl) -> dict:
+def local_rates(P: Params, s, chi, a, chidot, adot, gdot_pl, Lambdadot=None) -> dict:
     """Pointwise energy rates (W/m^3) of Sec. VIII; heat closes the first law.  gdot_pl: the
-    plastic rate at (s, chi, a), which the callers have already."""
+    plastic rate at (s, chi, a), which the callers have already; Lambdadot: the transient
+    closure's dLambda/dt (None: quasi-stationary, laws.compaction_rate)."""
     plastic = laws.plastic_work_rate(P, s, gdot_pl)
     fracture = laws.fracture_rate(P, a, adot)
-    compaction = laws.compaction_rate(P, chi, a, chidot, adot)
+    compaction = laws.compaction_rate(P, chi, a, chidot, adot, Lambdadot)
     return dict(plastic_work=plastic, fracture_energy=fracture, compaction_work=compaction,
                 heat=plastic - fracture - compaction)
 

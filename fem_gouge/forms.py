@@ -7,6 +7,8 @@ Unknowns
     chi   P1 field                               (always)
     a     P1 field, blocked with chi per node    (only when evolving: by default kappa0 > 0;
                                                   otherwise a = a0, a Constant, no unknown)
+    Lambda, mu  P1 fields, blocked per node after chi (and a): the STZ density and
+          mu = atanh(m) (eq:Lambda, eq:m; only with closure = 'transient', fem_gouge.laws)
     s     one global scalar (a fem.Constant wrapped in a ufl.variable, so that the s-column of
           the Jacobian is ufl.diff of the integrands w.r.t. it)
 
@@ -19,12 +21,14 @@ dx_d a fixed Gauss rule:
     R_chi[v] = int [(chi - chi_n)/dt - chi_source(s, chi, a)] v dx_v
              + int D0 a^2 grad(a^3 chi) . grad(gdot_pl v / a^3) dx_d
     R_a[v]   = int [(a - a_n)/dt - a_rate(s, chi, a)] v dx_v
+    R_L[v]   = int [(Lambda - Lambda_n)/dt - Lambda_rate] v dx_v,   R_mu likewise (mu_rate)
     R_s      = (s - s_n)/dt - s_rate(gdot, <gdot_pl>),   <gdot_pl> = int gdot_pl dx_v / int 1 dx_v
 
 The diffusion term of eq:chidot2, D0 gdot_pl/a^3 div(a^2 grad(a^3 chi)), is integrated by parts
 against w = gdot_pl v / a^3 with zero flux a^2 grad(a^3 chi) . n = 0 on the whole boundary.
 With the vertex rule each node of the a equation is exactly the 0-D grain-size law, the chi
-time and source terms are lumped (robust with the exponentially stiff source; chi stays
+time and source terms are lumped (and every node of the Lambda and mu equations is the 0-D
+law too) (robust with the exponentially stiff source; chi stays
 positive), and the domain mean <gdot_pl> uses the same vertex rule as the chi source (so a
 spatially uniform state reproduces the 0-D problem exactly).  The diffusion term uses a fixed
 Gauss degree (default 2) so that UFL never estimates a huge degree from exp().  With D0 = 0 no
@@ -45,11 +49,12 @@ from .params import Params, ParameterError
 DIFFUSION_DEGREE = 2
 
 
-def chi_rate_strong(P: Params, s, chi, a):
+def chi_rate_strong(P: Params, s, chi, a, stz=None):
     """Right-hand side of eq:chidot2 in strong form (for manufactured solutions):
-    chi_source + D0 gdot_pl / a^3 div(a^2 grad(a^3 chi)), all arguments UFL."""
-    g = laws.gdot_pl(P, s, chi, a)
-    rate = laws.chi_source(P, s, chi, a)
+    chi_source + D0 gdot_pl / a^3 div(a^2 grad(a^3 chi)), all arguments UFL (stz: the transient
+    closure's (Lambda, mu), fem_gouge.laws)."""
+    g = laws.gdot_pl(P, s, chi, a, stz)
+    rate = laws.chi_source(P, s, chi, a, stz)
     if P.D0 > 0:
         a3 = a * a * a
         rate = rate + g / a3 * ufl.div(laws.diffusivity_chi(P, a) * ufl.grad(a3 * chi))
@@ -62,10 +67,12 @@ class Scales:
     chi: float
     a: float
     s: float
+    Lambda: float       # 2 exp(-1/chi_hat0), the steady STZ density (closure = 'transient')
+    mu: float = 1.0     # atanh(m): O(1) in flow
 
     @classmethod
     def of(cls, P: Params):
-        return cls(chi=P.chi_hat0, a=P.a0, s=P.s0)
+        return cls(chi=P.chi_hat0, a=P.a0, s=P.s0, Lambda=float(laws.Lambda(P, P.chi_hat0)))
 
 
 class BandForms:
@@ -80,7 +87,9 @@ class BandForms:
     diffusion_degree  Gauss degree of the diffusion integral
 
     Attributes used by the solver and the problems: V, u (the new state), u_n (the base of the
-    step; Functions on V), s, s_n, dt (Constants: new stress, its base, h), chi, a (UFL, at the new state), F, J (field residual and Jacobian), and
+    step; Functions on V), components (names of the blocked fields, in order), positive (which
+    of them must stay positive), s, s_n, dt (Constants: new stress, its base, h), chi, a, stz
+    (UFL, at the new state; stz = (Lambda, mu) or None), F, J (field residual and Jacobian), and
     when evolve_s: F_ds (dR_fields/ds, linear), G (int gdot_pl dx_v), G_du (linear), G_ds
     (functional); lumped_mass (int v_i dx_v per owned row of V), volume (int 1 dx_v,
     allreduced).
@@ -98,7 +107,10 @@ class BandForms:
             raise ParameterError(f"diffusion_degree = {diffusion_degree}: must be >= 1")
         self.evolve_s = bool(evolve_s)
         self.scales = Scales.of(P)
-        self.components = ("chi", "a") if self.evolve_a else ("chi",)
+        self.transient = P.closure == "transient"
+        self.components = ("chi",) + (("a",) if self.evolve_a else ()) \
+            + (("Lambda", "mu") if self.transient else ())
+        self.positive = tuple(c != "mu" for c in self.components)    # admissible iterates
         self.V = compat.p1_space(mesh, len(self.components))
         self.u = compat.function(self.V, "u")
         self.u_n = compat.function(self.V, "u_n")
@@ -108,25 +120,33 @@ class BandForms:
         self.y = ufl.SpatialCoordinate(mesh)[y_axis(mesh)]
 
         v = ufl.TestFunction(self.V)
-        if self.evolve_a:
-            chi, a, chi_n, a_n = self.u[0], self.u[1], self.u_n[0], self.u_n[1]
-            v_chi, v_a = v[0], v[1]
+        if len(self.components) > 1:
+            comp = {c: (self.u[i], self.u_n[i], v[i]) for i, c in enumerate(self.components)}
+            chi, chi_n, v_chi = comp["chi"]
         else:
             chi, chi_n, v_chi = self.u, self.u_n, v
+        if self.evolve_a:
+            a, a_n, v_a = comp["a"]
+        else:
             a = a_n = compat.constant(mesh, P.a0) if a_given is None else a_given
-        self.chi, self.a, self.chi_n, self.a_n = chi, a, chi_n, a_n
+        stz = (comp["Lambda"][0], comp["mu"][0]) if self.transient else None
+        self.chi, self.a, self.chi_n, self.a_n, self.stz = chi, a, chi_n, a_n, stz
         self.dx_v = compat.vertex_measure(mesh)
         self.dx_d = compat.gauss_measure(mesh, diffusion_degree)
         dt = self.dt
 
         # Residual integrands in terms of S = variable(s), so that d/ds is ufl.diff.
         S = self.s_var = ufl.variable(self.s)
-        g = laws.gdot_pl(P, S, chi, a)
-        lumped = ((chi - chi_n) / dt - laws.chi_source(P, S, chi, a)) * v_chi
+        g = laws.gdot_pl(P, S, chi, a, stz)
+        lumped = ((chi - chi_n) / dt - laws.chi_source(P, S, chi, a, stz)) * v_chi
         if chi_extra is not None:
             lumped = lumped - chi_extra * v_chi
         if self.evolve_a:
-            lumped = lumped + ((a - a_n) / dt - laws.a_rate(P, S, chi, a)) * v_a
+            lumped = lumped + ((a - a_n) / dt - laws.a_rate(P, S, chi, a, stz)) * v_a
+        if self.transient:
+            for name, rate in (("Lambda", laws.Lambda_rate), ("mu", laws.mu_rate)):
+                x, x_n, v_x = comp[name]
+                lumped = lumped + ((x - x_n) / dt - rate(P, S, chi, a, stz)) * v_x
         diffusion = None
         if P.D0 > 0:
             a3 = a * a * a           # products, not a**3: the kernels then call pow() nowhere
@@ -148,7 +168,7 @@ class BandForms:
 
         # lumped mass int v_i dx_v of each owned field row, and |Omega| from it
         mass = compat.form(sum(v[i] for i in range(len(self.components))) * self.dx_v
-                            if self.evolve_a else v * self.dx_v)
+                            if len(self.components) > 1 else v * self.dx_v)
         b = compat.create_vector(mass)
         compat.assemble_vector_into(b, mass)
         bs = len(self.components)

@@ -12,7 +12,7 @@ from .params import Params
 
 
 class _NumpyOps:
-    exp, sqrt, tanh, log = np.exp, np.sqrt, np.tanh, np.log
+    exp, sqrt, tanh, log, cosh, sinh = np.exp, np.sqrt, np.tanh, np.log, np.cosh, np.sinh
 
     @staticmethod
     def where(cond, a, b):
@@ -28,6 +28,7 @@ class _UflOps:
         import ufl
         self.ufl = ufl
         self.exp, self.sqrt, self.tanh, self.log = ufl.exp, ufl.sqrt, ufl.tanh, ufl.ln
+        self.cosh, self.sinh = ufl.cosh, ufl.sinh
 
     def where(self, cond, a, b):
         return self.ufl.conditional(cond, a, b)
@@ -76,9 +77,17 @@ def kappa_chi(P: Params, a):
 
 
 # --- STZ closure -----------------------------------------------------------------------------
+# stz: the transient closure's unknowns (Lambda, mu) at the same points, mu = atanh(m) = -psi'(m)
+# (eq:dpsidm), or None for the quasi-stationary closure (Lambda = 2 exp(-1/chi), m = m_eq(s)).
+# mu rather than m: below yield m -> T = 1 and the factors T - m, (T - m)/(1 - m^2) of eq:m and
+# eq:Lambda_eq are then exponentially small in mu but not representable in m (1 - m < 1e-16).
 def Lambda(P: Params, chi):
-    """Quasi-stationary STZ density Lambda = 2 exp(-1/chi) (eq:Lambda_eq)."""
+    """Quasi-stationary STZ density Lambda = 2 exp(-1/chi) (eq:Lambda_eq, the paper's approximation)."""
     return 2.0 * ops(chi).exp(-1.0 / chi)
+
+
+def _Lambda_of(P: Params, chi, stz):
+    return Lambda(P, chi) if stz is None else stz[0]
 
 
 def C(P: Params, s):
@@ -86,13 +95,18 @@ def C(P: Params, s):
     return P.R0
 
 
-def T(P: Params, s, chi, a):
+def _T_argument(P: Params, s, chi, a, stz=None):
+    """A eps0 s/(p eps_Z chi), the argument of the tanh T (A below eq:W2)."""
+    A = 1.0 - kappa(P, a) * (1.0 - 3.0 * P.p * a / P.gamma_G * P.eps_Z * (chi + 1.0)
+                             * _Lambda_of(P, chi, stz))
+    return A * P.eps0 * s / (P.p * P.eps_Z * chi)
+
+
+def T(P: Params, s, chi, a, stz=None):
     """T(s) = tanh(A eps0 s/(p eps_Z chi)) with A below eq:W2, or 1 (T_law='unity', the paper's)."""
     if P.T_law == "unity":
         return 1.0
-    o = ops(s, chi, a)
-    A = 1.0 - kappa(P, a) * (1.0 - 3.0 * P.p * a / P.gamma_G * P.eps_Z * (chi + 1.0) * Lambda(P, chi))
-    return o.tanh(A * P.eps0 * s / (P.p * P.eps_Z * chi))
+    return ops(s, chi, a).tanh(_T_argument(P, s, chi, a, stz))
 
 
 def T_minus_m_eq(P: Params, s, chi, a):
@@ -113,9 +127,79 @@ def T_minus_m_eq(P: Params, s, chi, a):
     return Ts - m_eq
 
 
-def gdot_pl(P: Params, s, chi, a):
-    """Plastic strain rate gdot_pl = 2 eps0 Lambda C (T - m_eq) / tau(a) (eq:D_pl, eq:q_s)."""
-    return 2.0 * P.eps0 * Lambda(P, chi) * C(P, s) * T_minus_m_eq(P, s, chi, a) / tau(P, a)
+def T_minus_m(P: Params, s, chi, a, stz):
+    """(T - m, (T - m) cosh mu, (T - m) cosh^2 mu), m = tanh mu, without cancellation: for T = 1
+    (2/(1 + exp(2 mu)), exp(-mu), (1 + exp(-2 mu))/2); for T = tanh x, sinh(x - mu)/(cosh x
+    cosh mu) times 1, cosh mu, cosh^2 mu."""
+    mu = stz[1]
+    o = ops(s, chi, a, mu)
+    if P.T_law == "unity":
+        pos = o.gt(mu, 0.0)
+        e = o.exp(-2.0 * o.where(pos, mu, 0.0 * mu))        # exp(-2 mu) for mu > 0, else 1
+        f = o.exp(2.0 * o.where(pos, 0.0 * mu, mu))         # exp(2 mu) for mu <= 0, else 1
+        D = o.where(pos, 2.0 * e / (1.0 + e), 2.0 / (1.0 + f))
+        return D, o.exp(-mu), 0.5 * (1.0 + o.exp(-2.0 * mu))
+    x = _T_argument(P, s, chi, a, stz)
+    Dc = o.sinh(x - mu) / o.cosh(x)
+    return Dc / o.cosh(mu), Dc, Dc * o.cosh(mu)
+
+
+def Lambda_eq(P: Params, chi, mu):
+    """Steady STZ density of eq:Lambda_eq: 'exact' exp(-1/chi + psi(m) - m psi'(m))
+    = 2 exp(-1/chi) cosh(mu) (eq:psi, eq:dpsidm: psi - m psi' = ln 2 - ln(1 - m^2)/2), or the
+    paper's 'approximate' 2 exp(-1/chi) (the value at m = 0) (option Lambda_eq_law)."""
+    if P.Lambda_eq_law == "approximate":
+        return Lambda(P, chi)
+    return Lambda(P, chi) * ops(chi, mu).cosh(mu)
+
+
+def gdot_pl(P: Params, s, chi, a, stz=None):
+    """Plastic strain rate gdot_pl = 2 eps0 Lambda C (T - m) / tau(a) (eq:D_pl); quasi-stationary
+    (stz None): Lambda = 2 exp(-1/chi), m = m_eq (eq:q_s)."""
+    if stz is None:
+        return 2.0 * P.eps0 * Lambda(P, chi) * C(P, s) * T_minus_m_eq(P, s, chi, a) / tau(P, a)
+    return 2.0 * P.eps0 * stz[0] * C(P, s) * T_minus_m(P, s, chi, a, stz)[0] / tau(P, a)
+
+
+def Gamma_tilde(P: Params, s, chi, a, stz):
+    """Noise strength rho + Gamma, Gamma = (2 s/s0) C (T - m) (eq:Gamma: the mechanical work per
+    STZ present, tau gdot_pl s/(eps0 s0 Lambda))."""
+    return P.rho + 2.0 * s / P.s0 * C(P, s) * T_minus_m(P, s, chi, a, stz)[0]
+
+
+def Lambda_rate(P: Params, s, chi, a, stz):
+    """dLambda/dt of eq:Lambda: [Gamma_tilde (Lambda_eq - Lambda) + 3 tau (da/dt / a) Lambda]/tau,
+    tau of the first term times stz_time_factor; (T - m) Lambda_eq is formed as (T - m) cosh mu
+    times 2 exp(-1/chi) for the exact eq:Lambda_eq (cosh mu alone may overflow)."""
+    Lam, mu = stz
+    D, Dc, _ = T_minus_m(P, s, chi, a, stz)
+    work = 2.0 * s / P.s0 * C(P, s)
+    Lam_a = Lambda(P, chi)
+    D_eq = Lam_a * (D if P.Lambda_eq_law == "approximate" else Dc)     # (T - m) Lambda_eq
+    relax = work * (D_eq - D * Lam)
+    if P.rho > 0.0:
+        relax = relax + P.rho * (Lambda_eq(P, chi, mu) - Lam)
+    return relax / (P.stz_time_factor * tau(P, a)) + 3.0 * a_rate(P, s, chi, a, stz) / a * Lam
+
+
+def mu_rate(P: Params, s, chi, a, stz):
+    """dmu/dt = cosh^2(mu) dm/dt, with eq:m's tau dm/dt / Lambda replaced by eq:Lambda (the
+    3 tau adot/a terms cancel: m = (N+ - N-)/(N+ + N-) does not depend on the number of grains):
+    tau dm/dt = 2 C (T - m) - Gamma_tilde m Lambda_eq/Lambda, tau times stz_time_factor."""
+    Lam, mu = stz
+    o = ops(s, chi, a, mu)
+    _, _, Dc2 = T_minus_m(P, s, chi, a, stz)
+    noise = 2.0 * s / P.s0 * C(P, s) * Dc2                  # Gamma cosh^2 mu
+    if P.rho > 0.0:
+        noise = noise + P.rho * o.cosh(mu) ** 2
+    loss = noise * o.tanh(mu) * Lambda_eq(P, chi, mu) / Lam
+    return (2.0 * C(P, s) * Dc2 - loss) / (P.stz_time_factor * tau(P, a))
+
+
+def stz_initial(P: Params, chi):
+    """The transient closure's initial (Lambda, mu): the unstressed state, m = mu = 0 (no
+    orientation bias) and Lambda = Lambda_eq(chi, 0) = 2 exp(-1/chi) (both forms of eq:Lambda_eq)."""
+    return Lambda(P, chi), 0.0 * chi
 
 
 def chi_hat(P: Params, q):
@@ -145,16 +229,16 @@ VFT_NEWTON_STEPS = 30
 
 
 # --- evolution laws --------------------------------------------------------------------------
-def chi_source(P: Params, s, chi, a):
+def chi_source(P: Params, s, chi, a, stz=None):
     """Local part of eq:chidot2: (1 - chi/chi_hat(q)) (s/p) gdot_pl (1 - kappa)/(c0 eps_Z)."""
-    g = gdot_pl(P, s, chi, a)
+    g = gdot_pl(P, s, chi, a, stz)
     ch = chi_hat(P, tau(P, a) * g)
     return (1.0 - chi / ch) * (s / P.p) * g * (1.0 - kappa_chi(P, a)) / (P.c0 * P.eps_Z)
 
 
-def a_rate(P: Params, s, chi, a):
+def a_rate(P: Params, s, chi, a, stz=None):
     """Grain size rate da/dt = -kappa(a) gdot_pl s a^2 / gamma_G (eq:adot3)."""
-    return -kappa(P, a) * gdot_pl(P, s, chi, a) * s * a * a / P.gamma_G
+    return -kappa(P, a) * gdot_pl(P, s, chi, a, stz) * s * a * a / P.gamma_G
 
 
 def s_rate(P: Params, gdot, mean_gdot_pl):
@@ -178,10 +262,12 @@ def fracture_rate(P: Params, a, adot):
     return -P.gamma_G / (a * a) * adot
 
 
-def compaction_rate(P: Params, chi, a, chidot, adot):
-    """p dV/dt / V0 = p eps_Z [c0 (chidot + 3 chi adot/a) + (2/chi^2) exp(-1/chi) chidot] (Sec. VIII)."""
-    return P.p * P.eps_Z * (P.c0 * (chidot + 3.0 * chi * adot / a)
-                            + 2.0 / (chi * chi) * ops(chi).exp(-1.0 / chi) * chidot)
+def compaction_rate(P: Params, chi, a, chidot, adot, Lambdadot=None):
+    """p dV/dt / V0 = p eps_Z [c0 (chidot + 3 chi adot/a) + dLambda/dt] (Sec. VIII), dLambda/dt the
+    transient closure's (Lambdadot) or, for None, d/dt 2 exp(-1/chi) = (2/chi^2) exp(-1/chi) chidot."""
+    if Lambdadot is None:
+        Lambdadot = 2.0 / (chi * chi) * ops(chi).exp(-1.0 / chi) * chidot
+    return P.p * P.eps_Z * (P.c0 * (chidot + 3.0 * chi * adot / a) + Lambdadot)
 
 
 def steady_flow_stress_no_breakage(P: Params, gdot: float) -> float:

@@ -15,7 +15,7 @@ def complex_step(f, x, h):
     return np.imag(f(x + 1j * h)) / h
 
 
-def complex_step_jacobian(f, u, floor: float = 1e-300) -> np.ndarray:
+def complex_step_jacobian(f, u, floor: float = 1e-250) -> np.ndarray:
     """The dense Jacobian df/du of a vector function by complex steps, column j from the step
     COMPLEX_STEP * max(|u_j|, floor) along e_j."""
     u = np.asarray(u, dtype=float)

@@ -117,6 +117,20 @@ class Params:
                                 "breakage factor in the chi equation: 'p_th' = exp(-p_th/p) as in "
                                 "eq:chidot and eq:adot3; 'printed' = exp(-gamma_G/(p a)) as printed "
                                 "in eq:chidot2", check="choice", choices=("p_th", "printed"))
+    closure: str = option("quasi-stationary", "-", "-", "eq:Lambda, eq:m",
+                      "STZ closure: 'quasi-stationary' (the paper's: Lambda = 2 exp(-1/chi), "
+                      "m = m_eq) or 'transient' (Lambda and m unknowns obeying eq:Lambda, eq:m)",
+                      check="choice", choices=("quasi-stationary", "transient"))
+    Lambda_eq_law: str = option("approximate", "Lambda_eq", "-", "eq:Lambda_eq",
+                            "closure='transient': 'approximate' (the paper's 2 exp(-1/chi)) or "
+                            "'exact' (exp(-1/chi + psi - m psi') = 2 exp(-1/chi)/sqrt(1 - m^2))",
+                            check="choice", choices=("approximate", "exact"))
+    stz_time_factor: float = option(1.0, "-", "1", "eq:Lambda, eq:m",
+                                "closure='transient': multiplies tau in eq:Lambda and eq:m only "
+                                "(1: the paper's; smaller values approach the quasi-stationary "
+                                "closure, for verification)", bounds="(0, 1e3]",
+                                why="the STZ time is the grains' inertial time; 1e3 times it is "
+                                    "no longer a fast variable")
     chi_hat_law: str = option("constant", "chi_hat(q)", "-", "eq:vft",
                           "'constant': chi_hat = chi_hat0 (rate-strengthening, the paper's); "
                           "'vft': invert eq:vft with the vft_* constants", check="choice",
@@ -138,6 +152,13 @@ class Params:
             raise ParameterError(
                 "rho > 0 needs T_law='tanh': with T = 1 the factor T - m_eq stays positive at s = 0, "
                 "so the gouge would flow without stress (see docs/model.md)")
+        if self.closure == "quasi-stationary":
+            for name, default in (("Lambda_eq_law", "approximate"), ("stz_time_factor", 1.0)):
+                if getattr(self, name) != default:
+                    raise ParameterError(
+                        f"{name} = {getattr(self, name)!r} needs closure='transient': the "
+                        "quasi-stationary closure has no STZ time and uses the paper's "
+                        "Lambda = 2 exp(-1/chi) (see docs/model.md)")
         if self.chi_hat_law == "vft":
             missing = [n for n in VFT_FIELDS if not math.isfinite(getattr(self, n))]
             if missing:

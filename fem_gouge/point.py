@@ -3,10 +3,12 @@
     ds/dt   = G (gdot - gdot_pl)                (eq:sdot)
     dchi/dt = chi_source(s, chi, a)             (eq:chidot)
     da/dt   = a_rate(s, chi, a)                 (eq:adot1), only when kappa0 > 0
+    dLambda/dt      = Lambda_rate               (eq:Lambda)  } only when closure='transient';
+    dmu/dt          = mu_rate                   (eq:m)       } mu = atanh(m), see laws.py
 
 Each implicit step (fem_gouge.stepping) is solved by Newton's method with the exact Jacobian at
 every iteration, computed by complex-step differentiation of the laws (exact to round-off, no
-truncation error); three unknowns make keeping a Jacobian pointless.
+truncation error); two to five unknowns make keeping a Jacobian pointless.
 """
 from __future__ import annotations
 
@@ -15,6 +17,8 @@ import numpy as np
 from . import energy, laws, parallel, problem
 from .numerics import complex_step_jacobian, positive_fraction
 from .scenario import Scenario
+
+STZ_COLUMNS = ("Lambda", "m")      # series columns of the transient closure (m = tanh mu)
 
 
 class PointProblem:
@@ -28,7 +32,10 @@ class PointProblem:
         self.P = scn.params
         self.gdot = scn.loading.gdot
         self.breakage = self.P.kappa0 > 0.0
-        u0 = [scn.loading.s_init, scn.initial.chibar] + ([self.P.a0] if self.breakage else [])
+        self.transient = self.P.closure == "transient"
+        chi0 = scn.initial.chibar
+        u0 = [scn.loading.s_init, chi0] + ([self.P.a0] if self.breakage else []) \
+            + (list(laws.stz_initial(self.P, chi0)) if self.transient else [])
         self.u = np.array(u0, dtype=float)
         self._trial = None
         self.budget = energy.EnergyBudget()
@@ -36,17 +43,21 @@ class PointProblem:
 
     # --- unknowns -----------------------------------------------------------------------------
     def unpack(self, u):
+        """(s, chi, a, stz): a = a0 without breakage, stz = (Lambda, mu) or None (laws.py)."""
         s, chi = u[0], u[1]
         a = u[2] if self.breakage else self.P.a0
-        return s, chi, a
+        stz = (u[-2], u[-1]) if self.transient else None
+        return s, chi, a, stz
 
     def rhs(self, u):
         """f(u) of du/dt = f(u); works on complex u for the complex-step Jacobian."""
-        s, chi, a = self.unpack(u)
-        g = laws.gdot_pl(self.P, s, chi, a)
-        rates = [laws.s_rate(self.P, self.gdot, g), laws.chi_source(self.P, s, chi, a)]
+        s, chi, a, stz = self.unpack(u)
+        g = laws.gdot_pl(self.P, s, chi, a, stz)
+        rates = [laws.s_rate(self.P, self.gdot, g), laws.chi_source(self.P, s, chi, a, stz)]
         if self.breakage:
-            rates.append(laws.a_rate(self.P, s, chi, a))
+            rates.append(laws.a_rate(self.P, s, chi, a, stz))
+        if self.transient:
+            rates += [laws.Lambda_rate(self.P, s, chi, a, stz), laws.mu_rate(self.P, s, chi, a, stz)]
         return np.array(rates)
 
     def jacobian(self, u):
@@ -59,9 +70,10 @@ class PointProblem:
 
     def magnitude(self, u):
         """Error scale per entry (fem_gouge.problem.magnitudes)."""
-        s, chi, a = self.unpack(np.asarray(u))
-        m = problem.magnitudes(self.P, chi, a, s)
-        return np.array([m[2], m[0]] + ([m[1]] if self.breakage else []))
+        s, chi, a, stz = self.unpack(np.asarray(u))
+        m = problem.magnitudes(self.P, chi, a, s, stz)
+        return np.array([m[2], m[0]] + ([m[1]] if self.breakage else [])
+                        + (list(m[3:]) if self.transient else []))
 
     def trial_state(self):
         return self._trial.copy()
@@ -82,17 +94,19 @@ class PointProblem:
             it += 1
             F = u - base - h * self.rhs(u)
             du = np.linalg.solve(eye - h * self.jacobian(u), -F)
-            # keep chi and a positive: shorten the Newton step if it would cross zero
-            lam = positive_fraction(u[1:], du[1:])
+            # keep chi, a and Lambda positive: shorten the Newton step if it would cross zero
+            pos = slice(1, -1 if self.transient else None)
+            lam = positive_fraction(u[pos], du[pos])
             u = u + lam * du
             if not np.all(np.isfinite(u)):
                 return False, it, "Newton produced a non-finite state"
             verdict = newton.check(it, lam * du)
         if verdict == newton.DIVERGED:
             return False, it, f"Newton did not converge in {it} iterations"
-        _, chi, a = self.unpack(u)
+        _, chi, a, stz = self.unpack(u)
         why = problem.reason(problem.violations(
-            chi, a if self.breakage else None, self.unpack(u_old)[2] if self.breakage else None))
+            chi, a if self.breakage else None, self.unpack(u_old)[2] if self.breakage else None,
+            Lam=stz[0] if self.transient else None))
         if why:
             return False, it, why
         self._trial, self._trial_rate = u, (u - base) / h
@@ -100,11 +114,12 @@ class PointProblem:
 
     def accept(self, dt):
         """Make the trial state current and add the step's energy (rates at the new state)."""
-        s, chi, a = self.unpack(self._trial)
-        _, chidot, adot = self.unpack(self._trial_rate)
+        s, chi, a, stz = self.unpack(self._trial)
+        _, chidot, adot, stzdot = self.unpack(self._trial_rate)
         self.budget.add(dt, energy.local_rates(self.P, s, chi, a, chidot,
                                                adot if self.breakage else 0.0,
-                                               laws.gdot_pl(self.P, s, chi, a)))
+                                               laws.gdot_pl(self.P, s, chi, a, stz),
+                                               stzdot[0] if self.transient else None))
         self.u = self._trial
         self._rows.append(self.series_row())
 
@@ -118,11 +133,16 @@ class PointProblem:
         self._rows = []
 
     # --- output -------------------------------------------------------------------------------
-    series_columns = ("stress", "chi", "a", "gdot_pl") + energy.ENERGY_COLUMNS
+    @property
+    def series_columns(self):
+        return ("stress", "chi", "a", "gdot_pl") + (STZ_COLUMNS if self.transient else ()) \
+            + energy.ENERGY_COLUMNS
 
     def series_row(self) -> dict:
-        s, chi, a = self.unpack(self.u)
-        row = dict(stress=s, chi=chi, a=a, gdot_pl=laws.gdot_pl(self.P, s, chi, a))
+        s, chi, a, stz = self.unpack(self.u)
+        row = dict(stress=s, chi=chi, a=a, gdot_pl=laws.gdot_pl(self.P, s, chi, a, stz))
+        if self.transient:
+            row.update(Lambda=stz[0], m=np.tanh(stz[1]))
         row.update(self.budget.as_dict())
         return row
 

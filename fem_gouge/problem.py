@@ -11,7 +11,8 @@ import numpy as np
 
 A_ROUNDOFF = 1e-12          # a may not grow by more than round-off in a step (eq:adot3: da/dt <= 0)
 S_MAGNITUDE_FLOOR = 1e-3    # times s0: |s| below it is measured against this floor (error norm)
-VIOLATIONS = ("non-finite state", "chi <= 0", "a <= 0", "a increased (a must be non-increasing)")
+VIOLATIONS = ("non-finite state", "chi <= 0", "a <= 0", "a increased (a must be non-increasing)",
+              "Lambda <= 0")
 
 
 class Steppable(Protocol):
@@ -77,25 +78,35 @@ class Problem(Steppable, Protocol):
         """Counters for the run's summary."""
 
 
-def magnitudes(P, chi, a, s):
+def magnitudes(P, chi, a, s, stz=None):
     """Error scales (chi^2, |a|, max(|s|, S_MAGNITUDE_FLOOR s0)) of chi, a and s: chi^2
-    because gdot_pl ~ exp(-1/chi) (eq:D_pl) makes the error that matters the one in 1/chi."""
-    return (np.multiply(chi, chi), np.abs(a),
-            np.maximum(np.abs(s), S_MAGNITUDE_FLOOR * P.s0))
+    because gdot_pl ~ exp(-1/chi) (eq:D_pl) makes the error that matters the one in 1/chi;
+    with the transient closure's stz = (Lambda, mu) also (|Lambda|, 1): gdot_pl is linear in
+    Lambda, and an absolute error in mu = atanh(m) is the relative error of T - m ~ exp(-2 mu)."""
+    out = (np.multiply(chi, chi), np.abs(a),
+           np.maximum(np.abs(s), S_MAGNITUDE_FLOOR * P.s0))
+    if stz is None:
+        return out
+    return out + (np.abs(stz[0]), np.ones_like(np.asarray(stz[1], dtype=float)))
 
 
-def violations(chi, a=None, a_old=None, finite: bool = True) -> list:
+def violations(chi, a=None, a_old=None, finite: bool = True, Lam=None) -> list:
     """Flags, in the order of VIOLATIONS, of a state that is not admissible: non-finite entries
     (finite=False says so from elsewhere), chi <= 0, a <= 0, a grown past a_old by more than
-    round-off (a, a_old None: a is not an unknown).  Arrays of local entries."""
+    round-off (a, a_old None: a is not an unknown), Lambda <= 0 (Lam None: the quasi-stationary
+    closure).  Arrays of local entries."""
     chi = np.asarray(chi)
     a = None if a is None else np.asarray(a)
-    finite = finite and np.isfinite(chi.sum()) and (a is None or np.isfinite(a.sum()))
+    Lam = None if Lam is None else np.asarray(Lam)
+    finite = finite and np.isfinite(chi.sum()) and (a is None or np.isfinite(a.sum())) \
+        and (Lam is None or np.isfinite(Lam.sum()))
     flags = [not finite, not chi.min(initial=np.inf) > 0]
     if a is None:
-        return flags + [False, False]
-    grew = a_old is not None and bool((a - a_old * (1 + A_ROUNDOFF)).max(initial=-np.inf) > 0)
-    return flags + [not a.min(initial=np.inf) > 0, grew]
+        flags += [False, False]
+    else:
+        grew = a_old is not None and bool((a - a_old * (1 + A_ROUNDOFF)).max(initial=-np.inf) > 0)
+        flags += [not a.min(initial=np.inf) > 0, grew]
+    return flags + [Lam is not None and not Lam.min(initial=np.inf) > 0]
 
 
 def reason(flags) -> str:

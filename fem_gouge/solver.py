@@ -32,7 +32,8 @@ Linear solvers (NewtonOptions.linear_solver, the scenario option of the same nam
   2-D layers and parallel runs.  The linear tolerance KRYLOV_RTOL keeps the Newton iterations
   those of the exact solve.
 
-Scaling.  Newton runs on dimensionless unknowns x = u / scale (chi/chi_hat0, a/a0, s/s0) and
+Scaling.  Newton runs on dimensionless unknowns x = u / scale (chi/chi_hat0, a/a0, s/s0; with the
+transient closure also Lambda/(2 exp(-1/chi_hat0)) and mu) and
 dimensionless residuals dt R_i / (w_i scale_i) (w_i = lumped mass of node i; for s: dt R_s/s0),
 i.e. each row is "increment minus dt times rate" in units of its own unknown.  This diagonal
 scaling does not change the Newton iterates; it makes the SNES norms (rtol on the residual,
@@ -50,7 +51,7 @@ converged) is not assembled, so a step of k iterations costs k residuals, not k 
 NewtonTest (`solve()`) it is plain Newton to rtol/atol with a fresh Jacobian at every iteration.
 
 Line search: 'basic' (the full Newton step) after a positivity pre-check that halves the
-step until chi > 0 and a > 0 at every node (fem_gouge.numerics.positive_fraction, as
+step until chi > 0, a > 0 (and Lambda > 0) at every node (fem_gouge.numerics.positive_fraction, as
 fem_gouge.point does).  Backtracking ('bt', still reachable through PETSc's options database)
 was tried first and stalls at the stress peak: the chi source is exponentially
 stiff, the merit function ||F||^2 has shallow local minima along the Newton direction, and bt
@@ -133,13 +134,16 @@ class BorderedSolver:
 
         # dimensionless scaling
         sc = fm.scales
-        comp_scale = np.array([{"chi": sc.chi, "a": sc.a}[c] for c in fm.components])
+        comp_scale = np.array([getattr(sc, c) for c in fm.components])
         self.comp_scale = comp_scale
         self.x_scale = np.concatenate([np.tile(comp_scale, self.n_f // self.bs),
                                        [sc.s] * self.n_s])
         self.r_unit = np.concatenate([1.0 / (self.w * self.x_scale[:self.n_f]),
                                       [1.0 / sc.s] * self.n_s])   # times dt at evaluation
         self._x_scale_f = self.x_scale[:self.n_f]
+        # the entries that must stay positive (chi, a, Lambda; not mu): all, or a mask
+        self._positive = slice(None) if all(fm.positive) else \
+            np.tile(np.array(fm.positive), self.n_f // self.bs)
         # dt * r_unit for the dt of _row_scale_dt (dt changes between solves only)
         self._row_scale = np.empty(self.n_loc)
         self._row_scale_f = self._row_scale[:self.n_f]
@@ -208,11 +212,11 @@ class BorderedSolver:
         return out
 
     def unpack(self, x: PETSc.Vec) -> bool:
-        """Set fields and s from the dimensionless Newton vector; False if chi <= 0 or a <= 0
+        """Set fields and s from the dimensionless Newton vector; False if chi, a or Lambda <= 0
         anywhere (collective)."""
         xa = x.array_r
         fields = np.multiply(xa[:self.n_f], self._x_scale_f, out=self._u_owned)
-        bad = not fields.min(initial=np.inf) > 0.0
+        bad = not fields[self._positive].min(initial=np.inf) > 0.0
         if self.size > 1:
             compat.scatter_forward(self.forms.u)
             s = xa[self.n_f] * self.x_scale[self.n_f] if self.n_s else None
@@ -452,8 +456,10 @@ class BorderedSolver:
         return {**base, **split}
 
     def _positivity_precheck(self, x, y):
-        """Halve the Newton step (PETSc: x_new = x - lambda y) until chi, a > 0 everywhere."""
-        lam = positive_fraction(x.array_r[:self.n_f], -y.array_r[:self.n_f])
+        """Halve the Newton step (PETSc: x_new = x - lambda y) until chi, a (and Lambda) > 0
+        everywhere."""
+        pos = self._positive
+        lam = positive_fraction(x.array_r[:self.n_f][pos], -y.array_r[:self.n_f][pos])
         if self.size > 1:
             lam = self.comm.allreduce(lam, op=MPI.MIN)
         if lam < 1.0:

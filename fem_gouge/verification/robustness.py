@@ -7,7 +7,8 @@ benchmarks/hard_cases.py).
 
 A run must either complete with, at every accepted step and every node,
     chi > 0,   0 < a <= a0,   a(t_{n+1}) <= a(t_n)  (eq:adot3: da/dt <= 0; to round-off),
-    finite fields and series, and the first law (eq:first_law) closed
+    Lambda > 0 (closure='transient'), finite fields and series, and the first law
+    (eq:first_law) closed
 (the node checks but a <= a0 are fem_gouge.problem.violations, the admissibility rule of the
 problems' trial states),
 or stop with runner.SolverError whose message says what failed and at which strain.  Any other
@@ -46,17 +47,22 @@ class Outcome:
 def check_step(prof: dict, prev_a, a0: float, where: str) -> list:
     """Invariant violations of one accepted state (profile arrays sorted by y), in words: the
     admissibility rule every problem applies (problem.violations: finite, chi > 0, a > 0, a not
-    grown past prev_a by more than round-off), each judged at the nodes where its field is finite
+    grown past prev_a by more than round-off, Lambda > 0 where it is an unknown: a profile with
+    an m column), each judged at the nodes where its field is finite
     and told with where, the extreme value and the y of the worst increase; and a <= a0 (to
     round-off)."""
-    fields = {name: np.asarray(prof[name]) for name in ("chi", "a", "gdot_pl")}
+    transient = "m" in prof                # the transient closure's Lambda and m are unknowns
+    names = ("chi", "a", "gdot_pl") + (("Lambda", "m") if transient else ())
+    fields = {name: np.asarray(prof[name]) for name in names}
     chi, a = fields["chi"], fields["a"]
     at = np.isfinite(a)
     chi_f, a_f = chi[np.isfinite(chi)], a[at]
+    Lam_f = fields["Lambda"][np.isfinite(fields["Lambda"])] if transient else None
     # a node whose previous a is not finite (reported then) has no increase to judge
     old_f = None if prev_a is None else np.where(np.isfinite(prev_a), prev_a, np.inf)[at]
-    non_finite, chi_low, a_low, grew = violations(   # in the order of problem.VIOLATIONS
-        chi_f, a_f, old_f, finite=all(np.all(np.isfinite(v)) for v in fields.values()))
+    non_finite, chi_low, a_low, grew, Lam_low = violations(   # the order of problem.VIOLATIONS
+        chi_f, a_f, old_f, finite=all(np.all(np.isfinite(v)) for v in fields.values()),
+        Lam=Lam_f)
     out = []
     if non_finite:
         out += [f"non-finite {name} {where}" for name, v in fields.items()
@@ -65,6 +71,8 @@ def check_step(prof: dict, prev_a, a0: float, where: str) -> list:
         out.append(f"chi <= 0 {where} (min {chi_f.min():.3g})")
     if a_low or np.any(a_f > a0 * (1 + A_ROUNDOFF)):
         out.append(f"a outside (0, a0] {where} (range {a_f.min():.3g} .. {a_f.max():.3g})")
+    if Lam_low:
+        out.append(f"Lambda <= 0 {where} (min {Lam_f.min():.3g})")
     if grew:
         i = int(np.argmax(a_f / old_f))
         out.append(f"a increased {where} at y = {np.asarray(prof['y'])[at][i]:.4g} "
