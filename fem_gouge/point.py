@@ -92,8 +92,11 @@ class PointProblem:
         verdict, it = newton.CONTINUE, 0
         while verdict == newton.CONTINUE:
             it += 1
-            F = u - base - h * self.rhs(u)
-            du = np.linalg.solve(eye - h * self.jacobian(u), -F)
+            # a wild iterate may overflow (exp(-mu) of the transient closure): it is then
+            # non-finite and refused below, no warning needed
+            with np.errstate(over="ignore", invalid="ignore"):
+                F = u - base - h * self.rhs(u)
+                du = np.linalg.solve(eye - h * self.jacobian(u), -F)
             # keep chi, a and Lambda positive: shorten the Newton step if it would cross zero
             pos = slice(1, -1 if self.transient else None)
             lam = positive_fraction(u[pos], du[pos])

@@ -86,6 +86,8 @@ def companions(name, v) -> dict:
         "chip": lambda: dict(chibar=1e-3, chi_hat0=max(0.12, (1 + 1e-3 + v) / 2)),
         "chi_hat0": lambda: dict(chibar=v / 2, chip=0.0),
         "rho": lambda: dict(T_law="tanh"),
+        "Lambda_eq_law": lambda: dict(closure="transient"),
+        "stz_time_factor": lambda: dict(closure="transient"),
         "chi_hat_law": lambda: VFT if v == "vft" else {},
         "dt_min": lambda: dict(gdot=min(g, dt0 / (4 * v))),    # below the first step too
         "end_strain": lambda: dict(dt_min=floor()),
