@@ -83,7 +83,8 @@ class BandForms:
     evolve_a      a is an unknown (default: P.kappa0 > 0)
     a_given       UFL expression for a when it is not evolved (default Constant a0)
     evolve_s      s is an unknown (default True; False freezes s, e.g. for manufactured solutions)
-    chi_extra     UFL source added to the chi equation (manufactured solutions), vertex rule
+    extra         {component: UFL source} added to those equations (manufactured solutions),
+                  vertex rule
     diffusion_degree  Gauss degree of the diffusion integral
 
     Attributes used by the solver and the problems: V, u (the new state), u_n (the base of the
@@ -96,7 +97,7 @@ class BandForms:
     """
 
     def __init__(self, P: Params, mesh, gdot: float, *, evolve_a: bool | None = None,
-                 a_given=None, evolve_s: bool = True, chi_extra=None,
+                 a_given=None, evolve_s: bool = True, extra=None,
                  diffusion_degree: int = DIFFUSION_DEGREE):
         self.P, self.mesh, self.gdot = P, mesh, float(gdot)
         self.comm = compat.mesh_comm(mesh)
@@ -139,14 +140,17 @@ class BandForms:
         S = self.s_var = ufl.variable(self.s)
         g = laws.gdot_pl(P, S, chi, a, stz)
         lumped = ((chi - chi_n) / dt - laws.chi_source(P, S, chi, a, stz)) * v_chi
-        if chi_extra is not None:
-            lumped = lumped - chi_extra * v_chi
         if self.evolve_a:
             lumped = lumped + ((a - a_n) / dt - laws.a_rate(P, S, chi, a, stz)) * v_a
         if self.transient:
             for name, rate in (("Lambda", laws.Lambda_rate), ("mu", laws.mu_rate)):
                 x, x_n, v_x = comp[name]
                 lumped = lumped + ((x - x_n) / dt - rate(P, S, chi, a, stz)) * v_x
+        for name, source in (extra or {}).items():
+            if name not in self.components:
+                raise ParameterError(f"extra source for {name!r}: not one of the unknowns "
+                                     f"{self.components}")
+            lumped = lumped - source * (comp[name][2] if len(self.components) > 1 else v)
         diffusion = None
         if P.D0 > 0:
             a3 = a * a * a           # products, not a**3: the kernels then call pow() nowhere

@@ -1,5 +1,6 @@
 """The bordered Jacobian of one implicit step against central finite differences of the residual,
-every block (fields, s column, s row, corner), at a state above yield with varying chi and a."""
+every block (fields, s column, s row, corner), at a state above yield with varying chi and a
+(and, with the transient closure, Lambda and mu)."""
 import numpy as np
 import pytest
 from mpi4py import MPI
@@ -13,27 +14,42 @@ from fem_gouge.solver import BorderedSolver
 
 
 def _state(fm, P):
-    """A non-trivial state: s = 20 MPa > s0, chi and a varying in y, base slightly different."""
+    """A non-trivial state: s = 20 MPa > s0, chi, a, Lambda, mu varying in y, base slightly
+    different."""
     y = compat.dof_coordinates(fm.V)[:, 0]
     bs = compat.block_size(fm.V)
+    at = {c: slice(i, None, bs) for i, c in enumerate(fm.components)}
     u = compat.values(fm.u)
-    u[0::bs] = 0.07 + 0.03 / np.cosh(6 * y) + 0.005 * y
-    if bs == 2:
-        u[1::bs] = P.a0 * (1 - 0.6 / np.cosh(4 * y))
+    u[at["chi"]] = 0.07 + 0.03 / np.cosh(6 * y) + 0.005 * y
+    if "a" in at:
+        u[at["a"]] = P.a0 * (1 - 0.6 / np.cosh(4 * y))
+    if "Lambda" in at:
+        u[at["Lambda"]] = 1e-5 * (1 + 0.5 / np.cosh(3 * y))
+        u[at["mu"]] = 1.0 + 0.3 * np.cos(2 * y)
     un = compat.values(fm.u_n)
     un[:] = u
-    un[0::bs] -= 2e-3
-    if bs == 2:
-        un[1::bs] *= 1.05
+    un[at["chi"]] -= 2e-3
+    if "a" in at:
+        un[at["a"]] *= 1.05
+    if "Lambda" in at:
+        un[at["Lambda"]] *= 0.9
+        un[at["mu"]] += 0.05
     compat.set_constant(fm.s, 20e6)
     compat.set_constant(fm.s_n, 19.9e6)
     compat.set_constant(fm.dt, 2e-3)
 
 
-@pytest.mark.parametrize("case", ["breakage", "no-breakage", "no-diffusion"])
+TRANSIENT = dict(closure="transient", D0=1e8)
+
+
+@pytest.mark.parametrize("case", ["breakage", "no-breakage", "no-diffusion", "transient",
+                                  "transient-exact-tanh", "transient-no-breakage"])
 def test_jacobian_matches_finite_differences(case):
     P = {"breakage": Params(D0=1e8), "no-breakage": Params(kappa0=0.0, D0=1e8),
-         "no-diffusion": Params(D0=0.0)}[case]
+         "no-diffusion": Params(D0=0.0), "transient": Params(**TRANSIENT),
+         "transient-exact-tanh": Params(**TRANSIENT, Lambda_eq_law="exact", T_law="tanh",
+                                        rho=0.02),
+         "transient-no-breakage": Params(**TRANSIENT, kappa0=0.0)}[case]
     mesh = interval_mesh(MPI.COMM_WORLD, L=1.0, h_min=0.05, h_max=0.2, fine_width=0.3)
     fm = BandForms(P, mesh, gdot=0.1)
     assert fm.evolve_a == (P.kappa0 > 0)
@@ -64,7 +80,8 @@ def test_jacobian_matches_finite_differences(case):
         node = np.arange(N - 1) // bs
         off = node[:, None] != node[None, :]
         ref = np.abs(Jfd[:-1, :-1][off]).max()
-        assert ref > 1e-2 * np.abs(np.diag(Jfd)).max()          # diffusion matters here
+        # diffusion matters here, against the chi equation's own diagonal
+        assert ref > 1e-2 * np.abs(np.diag(Jfd)[:-1][0::bs]).max()
         assert np.abs(J[:-1, :-1] - Jfd[:-1, :-1])[off].max() <= 1e-5 * ref
 
 
