@@ -127,6 +127,14 @@ def T_minus_m_eq(P: Params, s, chi, a):
     return Ts - m_eq
 
 
+def _tanh_mu(o, mu):
+    """m = tanh(mu) as (1 - exp(-2|mu|))/(1 + exp(-2|mu|)) with mu's sign: UFL differentiates
+    tanh through cosh(2 mu), which overflows (NaN) above mu ~ 355, where m = 1 to round-off."""
+    pos = o.gt(mu, 0.0)
+    e = o.exp(-2.0 * o.where(pos, mu, -mu))
+    return o.where(pos, 1.0, -1.0) * (1.0 - e) / (1.0 + e)
+
+
 def T_minus_m(P: Params, s, chi, a, stz):
     """(T - m, (T - m) cosh mu, (T - m) cosh^2 mu), m = tanh mu, without cancellation: for T = 1
     (2/(1 + exp(2 mu)), exp(-mu), (1 + exp(-2 mu))/2); for T = tanh x, sinh(x - mu)/(cosh x
@@ -192,7 +200,7 @@ def mu_rate(P: Params, s, chi, a, stz):
     noise = 2.0 * s / P.s0 * C(P, s) * Dc2                  # Gamma cosh^2 mu
     if P.rho > 0.0:
         noise = noise + P.rho * o.cosh(mu) ** 2
-    loss = noise * o.tanh(mu) * Lambda_eq(P, chi, mu) / Lam
+    loss = noise * _tanh_mu(o, mu) * Lambda_eq(P, chi, mu) / Lam
     return (2.0 * C(P, s) * Dc2 - loss) / (P.stz_time_factor * tau(P, a))
 
 

@@ -11,15 +11,17 @@ from fem_gouge.stepping import AdaptiveStepper
 point = pytest.importorskip("fem_gouge.point", reason="fem_gouge/point.py (PointProblem) missing")
 
 
+# the transient closure with a smooth yield (tanh T, thermal noise: docs/model.md), so that
+# the fixed steps take its peak as they take the quasi-stationary one
+TRANSIENT = dict(closure="transient", T_law="tanh", rho=1e-4)
+
+
 @pytest.mark.parametrize("integrator,kappa0,closure", [
-    ("euler", 0.1, "quasi-stationary"), ("bdf2", 0.1, "quasi-stationary"),
-    ("bdf2", 0.0, "quasi-stationary"), ("bdf2", 0.1, "transient")])
+    ("euler", 0.1, {}), ("bdf2", 0.1, {}), ("bdf2", 0.0, {}), ("bdf2", 0.1, TRANSIENT)])
 def test_uniform_band_equals_point_problem(integrator, kappa0, closure):
-    # the transient closure yields later (docs/model.md): run it through its peak too
-    end = 0.185 if closure == "quasi-stationary" else 0.3
     scn = scenario.load("disorder-limited").with_options(
         chip=0.0, kappa0=kappa0, integrator=integrator, fixed_dt=True, dt_initial_strain=1e-4,
-        end_strain=end, h_min=0.05, h_max=0.2, closure=closure)
+        end_strain=0.185, h_min=0.05, h_max=0.2, **closure)
     band = BandProblem(scn, comm=MPI.COMM_WORLD)
     pt = point.PointProblem(scn)
     sb = AdaptiveStepper(band, scn.stepper_options())
