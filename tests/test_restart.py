@@ -113,3 +113,28 @@ def test_checkpoint_of_another_version_is_a_clear_error(cli, tmp_path):
     (tmp_path / "old" / ".fem_gouge-run").write_text("{}")      # a run directory of ours
     r = cli("resume", "old")
     assert r.returncode == 2 and "checkpoint format 1" in r.stderr
+
+
+TRANSIENT = ["--set", "closure=transient", "--set", "T_law=tanh", "--set", "rho=1e-4",
+             "--set", "h_min=0.02", "--set", "h_max=0.1", "--set", "end_strain=0.2"]
+
+
+def test_interrupted_transient_run_resumes_to_the_uninterrupted_result(tmp_path):
+    """The transient closure's Lambda and mu are in the checkpoint: a resumed run equals an
+    uninterrupted one to 1e-12 (series and fields, Lambda and m among them)."""
+    r = subprocess.run([str(FEM_GOUGE), "run", *CASE, *TRANSIENT, "--out", "full"], cwd=tmp_path,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    full = tmp_path / "full"
+    proc = _start(tmp_path, "run", *TRANSIENT)
+    _wait_for_rows(tmp_path / ".run.partial" / "series.csv", _rows(full) // 2, proc)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    r = subprocess.run([str(FEM_GOUGE), "resume", "run", "--quiet"], cwd=tmp_path,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    _assert_same_run(full, tmp_path / "run")
+    with meshio.xdmf.TimeSeriesReader(str(tmp_path / "run" / "fields.xdmf")) as reader:
+        reader.read_points_cells()
+        assert {"Lambda", "m"} <= set(reader.read_data(reader.num_steps - 1)[1])
