@@ -23,9 +23,10 @@ def scn_of(**options):
     return scenario.load("disorder-limited").with_options(**dict(COARSE, **options))
 
 
+@pytest.mark.parametrize("closure", ["quasi-stationary", "transient"])
 @pytest.mark.parametrize("case", list(CASES))
-def test_hard_case_completes_with_invariants(case):
-    out = checked_run(scn_of(**CASES[case]))
+def test_hard_case_completes_with_invariants(case, closure):
+    out = checked_run(scn_of(**CASES[case], closure=closure))
     assert out.status == "complete", out.message
     assert out.violations == []
     assert math.isclose(out.end_strain, COARSE["end_strain"], rel_tol=1e-12)
@@ -65,6 +66,13 @@ def test_checks_detect_violations():
         "a increased at strain 0.1 at y = 0 (by 1.25e-01 relative)"]
     assert check_step(dict(good, chi=np.array([np.nan, -0.06, 0.06])), None, 1e-4, "") == [
         "non-finite chi ", "chi <= 0  (min -0.06)"]
+    # the transient closure's profiles (an m column): Lambda > 0 and m finite are checked too
+    stz = dict(good, Lambda=np.full(3, 1e-8), m=np.full(3, 0.9))
+    assert check_step(stz, None, 1e-4, "") == []
+    assert check_step(dict(stz, Lambda=np.array([1e-8, -1e-9, 1e-8])), None, 1e-4, "") == [
+        "Lambda <= 0  (min -1e-09)"]
+    assert check_step(dict(stz, m=np.array([0.9, np.nan, 0.9])), None, 1e-4, "") == [
+        "non-finite m "]
     series = dict(plastic_work=np.array([0.0, 10.0]), fracture_energy=np.array([0.0, 1.0]),
                   compaction_work=np.array([0.0, 2.0]), heat=np.array([0.0, 7.0]))
     assert check_series(series) == []
