@@ -60,7 +60,8 @@ class BandProblem:
             fields[1::self.bs] = self.P.a0
         if fm.transient:
             i = self.bs - 2                      # Lambda, mu are the last two components
-            fields[i::self.bs], fields[i + 1::self.bs] = laws.stz_initial(self.P, chi0)
+            fields[i::self.bs], fields[i + 1::self.bs] = laws.stz_initial(
+                self.P, scn.loading.s_init, chi0, self.P.a0)
         self.set_state(fields, scn.loading.s_init)
 
     # --- the accepted state ------------------------------------------------------------------

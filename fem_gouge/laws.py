@@ -204,10 +204,15 @@ def mu_rate(P: Params, s, chi, a, stz):
     return (2.0 * C(P, s) * Dc2 - loss) / (P.stz_time_factor * tau(P, a))
 
 
-def stz_initial(P: Params, chi):
-    """The transient closure's initial (Lambda, mu): the unstressed state, m = mu = 0 (no
-    orientation bias) and Lambda = Lambda_eq(chi, 0) = 2 exp(-1/chi) (both forms of eq:Lambda_eq)."""
-    return Lambda(P, chi), 0.0 * chi
+MU_UNITY = 0.5 * float(np.log(2.0 / np.finfo(float).eps))   # T = 1: T - m = 2/(1 + e^{2 mu}) = eps
+
+
+def stz_initial(P: Params, s, chi, a):
+    """The transient closure's initial (Lambda, mu): the quasi-stationary state at the initial
+    stress s below yield, Lambda = 2 exp(-1/chi) and m = m_eq(s) = T(s), i.e. mu = the tanh
+    argument of T, or for T = 1 (m = 1, mu infinite) MU_UNITY, where T - m is round-off."""
+    mu = MU_UNITY + 0.0 * chi if P.T_law == "unity" else _T_argument(P, s, chi, a) + 0.0 * chi
+    return Lambda(P, chi), mu
 
 
 def chi_hat(P: Params, q):

@@ -35,7 +35,8 @@ class PointProblem:
         self.transient = self.P.closure == "transient"
         chi0 = scn.initial.chibar
         u0 = [scn.loading.s_init, chi0] + ([self.P.a0] if self.breakage else []) \
-            + (list(laws.stz_initial(self.P, chi0)) if self.transient else [])
+            + (list(laws.stz_initial(self.P, scn.loading.s_init, chi0, self.P.a0))
+               if self.transient else [])
         self.u = np.array(u0, dtype=float)
         self._trial = None
         self.budget = energy.EnergyBudget()
@@ -96,7 +97,10 @@ class PointProblem:
             # non-finite and refused below, no warning needed
             with np.errstate(over="ignore", invalid="ignore"):
                 F = u - base - h * self.rhs(u)
-                du = np.linalg.solve(eye - h * self.jacobian(u), -F)
+                try:
+                    du = np.linalg.solve(eye - h * self.jacobian(u), -F)
+                except np.linalg.LinAlgError:
+                    return False, it, "Newton met a singular Jacobian"
             # keep chi, a and Lambda positive: shorten the Newton step if it would cross zero
             pos = slice(1, -1 if self.transient else None)
             lam = positive_fraction(u[pos], du[pos])

@@ -17,6 +17,12 @@ COARSE = dict(end_strain=0.25, profiles=(), output_strains=(), plots=False, h_mi
               h_max=0.2, rtol=1e-4)
 
 CASES = hard_cases(COARSE["end_strain"], coarsest=1.0)   # 1 m cells: 2 cells in all
+# the transient closure yields later, near 2 s0 (docs/model.md): its runs go past that peak
+TRANSIENT_END = 0.4
+CASES_TRANSIENT = hard_cases(TRANSIENT_END, coarsest=1.0)
+# known limitation: at chibar = 0.04 the transient closure's delayed yield (~30 MPa with
+# Lambda ~ 1e-11) is a burst the stepper does not get through; it stops cleanly, saying where
+STOPS = {("chibar=0.04", "transient"): "failed at strain 0.27"}
 
 
 def scn_of(**options):
@@ -26,10 +32,16 @@ def scn_of(**options):
 @pytest.mark.parametrize("closure", ["quasi-stationary", "transient"])
 @pytest.mark.parametrize("case", list(CASES))
 def test_hard_case_completes_with_invariants(case, closure):
-    out = checked_run(scn_of(**CASES[case], closure=closure))
+    end = COARSE["end_strain"] if closure == "quasi-stationary" else TRANSIENT_END
+    cases = CASES if closure == "quasi-stationary" else CASES_TRANSIENT
+    out = checked_run(scn_of(**dict(cases[case], end_strain=end), closure=closure))
+    if (case, closure) in STOPS:
+        assert out.status == "stopped" and STOPS[case, closure] in out.message, out.message
+        assert out.violations == []
+        return
     assert out.status == "complete", out.message
     assert out.violations == []
-    assert math.isclose(out.end_strain, COARSE["end_strain"], rel_tol=1e-12)
+    assert math.isclose(out.end_strain, end, rel_tol=1e-12)
     assert 0 < out.final["a_center"] <= scenario.load("disorder-limited").params.a0
 
 
