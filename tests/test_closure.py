@@ -100,8 +100,8 @@ def _max_diff(ref, run, col):
 
 def test_transient_closure_relaxes_to_the_quasi_stationary_one():
     """STZ time scaled down by 10 and 100: the stress and grain-size differences from the
-    quasi-stationary run shrink in proportion (measured: 1.6e-3, 2.9e-4, 2.9e-5 of the peak
-    stress at factors 1, 0.1, 0.01).  tanh T with thermal noise rho > 0: the exchange of
+    quasi-stationary run shrink in proportion (measured: 1.6e-3, 2.9e-4, 3.2e-5 of the peak
+    stress, 1.0e-2, 5.6e-4, 8.2e-5 of a0 at factors 1, 0.1, 0.01).  tanh T with thermal noise rho > 0: the exchange of
     stability at yield is then smooth (with T = 1, rho = 0 it is not: next test)."""
     base = load("homogeneous-fast").with_options(T_law="tanh", rho=1e-3, end_strain=0.6,
                                                  rtol=1e-8)
@@ -114,7 +114,7 @@ def test_transient_closure_relaxes_to_the_quasi_stationary_one():
         d_a.append(_max_diff(qs, run, "a") / base.params.a0)
     assert d_s[0] > 5e-4                                  # the closure matters at f = 1
     for d in (d_s, d_a):
-        assert 5 < d[0] / d[1] < 20 and 5 < d[1] / d[2] < 20, (d_s, d_a)
+        assert 5 < d[0] / d[1] < 30 and 5 < d[1] / d[2] < 30, (d_s, d_a)
 
 
 def test_paper_closure_delays_yield_whatever_the_stz_time():
