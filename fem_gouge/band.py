@@ -12,8 +12,9 @@ BandProblem implements the stepping protocol (fem_gouge.problem.Problem).  Its p
 (fem_gouge.solver.BorderedSolver, which alone maps the state to the forms and to the Newton
 vector) and the outputs (fem_gouge.band_outputs: series, profiles, fields, energy).  The state
 layout: the locally owned field entries (chi, and a, Lambda, mu where they are unknowns,
-interleaved per node: forms.components), then s on the last rank only.  On a 2-D layer the initial chi carries the perturbation along x
-(fem_gouge.layer) and the series are taken along the mid-line x = W/2.
+interleaved per node: forms.components), then s on the last rank only.  On a 2-D layer the
+initial chi carries the perturbation along x (fem_gouge.layer) and the series are taken along
+the mid-line x = W/2.
 """
 from __future__ import annotations
 

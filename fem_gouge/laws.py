@@ -82,7 +82,8 @@ def kappa_chi(P: Params, a):
 # mu rather than m: below yield m -> T = 1 and the factors T - m, (T - m)/(1 - m^2) of eq:m and
 # eq:Lambda_eq are then exponentially small in mu but not representable in m (1 - m < 1e-16).
 def Lambda(P: Params, chi):
-    """Quasi-stationary STZ density Lambda = 2 exp(-1/chi) (eq:Lambda_eq, the paper's approximation)."""
+    """Quasi-stationary STZ density Lambda = 2 exp(-1/chi) (eq:Lambda_eq, the paper's
+    approximation)."""
     return 2.0 * ops(chi).exp(-1.0 / chi)
 
 
@@ -169,16 +170,12 @@ def gdot_pl(P: Params, s, chi, a, stz=None):
     return 2.0 * P.eps0 * stz[0] * C(P, s) * T_minus_m(P, s, chi, a, stz)[0] / tau(P, a)
 
 
-def Gamma_tilde(P: Params, s, chi, a, stz):
-    """Noise strength rho + Gamma, Gamma = (2 s/s0) C (T - m) (eq:Gamma: the mechanical work per
-    STZ present, tau gdot_pl s/(eps0 s0 Lambda))."""
-    return P.rho + 2.0 * s / P.s0 * C(P, s) * T_minus_m(P, s, chi, a, stz)[0]
-
-
 def Lambda_rate(P: Params, s, chi, a, stz):
     """dLambda/dt of eq:Lambda: [Gamma_tilde (Lambda_eq - Lambda) + 3 tau (da/dt / a) Lambda]/tau,
-    tau of the first term times stz_time_factor; (T - m) Lambda_eq is formed as (T - m) cosh mu
-    times 2 exp(-1/chi) for the exact eq:Lambda_eq (cosh mu alone may overflow)."""
+    Gamma_tilde = rho + Gamma, Gamma = (2 s/s0) C (T - m) (eq:Gamma: the mechanical work per STZ
+    present, tau gdot_pl s/(eps0 s0 Lambda)), tau of the first term times stz_time_factor.
+    (T - m) Lambda_eq is formed as (T - m) cosh mu times 2 exp(-1/chi) for the exact
+    eq:Lambda_eq (cosh mu alone may overflow)."""
     Lam, mu = stz
     D, Dc, _ = T_minus_m(P, s, chi, a, stz)
     work = 2.0 * s / P.s0 * C(P, s)
@@ -191,7 +188,7 @@ def Lambda_rate(P: Params, s, chi, a, stz):
 
 
 def mu_rate(P: Params, s, chi, a, stz):
-    """dmu/dt = cosh^2(mu) dm/dt, with eq:m's tau dm/dt / Lambda replaced by eq:Lambda (the
+    """dmu/dt = cosh^2(mu) dm/dt, with eq:m's tau (dLambda/dt)/Lambda replaced by eq:Lambda (the
     3 tau adot/a terms cancel: m = (N+ - N-)/(N+ + N-) does not depend on the number of grains):
     tau dm/dt = 2 C (T - m) - Gamma_tilde m Lambda_eq/Lambda, tau times stz_time_factor."""
     Lam, mu = stz
@@ -276,8 +273,9 @@ def fracture_rate(P: Params, a, adot):
 
 
 def compaction_rate(P: Params, chi, a, chidot, adot, Lambdadot=None):
-    """p dV/dt / V0 = p eps_Z [c0 (chidot + 3 chi adot/a) + dLambda/dt] (Sec. VIII), dLambda/dt the
-    transient closure's (Lambdadot) or, for None, d/dt 2 exp(-1/chi) = (2/chi^2) exp(-1/chi) chidot."""
+    """p dV/dt / V0 = p eps_Z [c0 (chidot + 3 chi adot/a) + dLambda/dt] (Sec. VIII), dLambda/dt
+    the transient closure's (Lambdadot) or, for None, d/dt 2 exp(-1/chi) =
+    (2/chi^2) exp(-1/chi) chidot."""
     if Lambdadot is None:
         Lambdadot = 2.0 / (chi * chi) * ops(chi).exp(-1.0 / chi) * chidot
     return P.p * P.eps_Z * (P.c0 * (chidot + 3.0 * chi * adot / a) + Lambdadot)

@@ -30,7 +30,7 @@ from .params import ParameterError
 UNITS = {
     "time": "s", "strain": "1", "stress": "Pa", "chi": "1", "a": "m", "gdot_pl": "1/s",
     "chi_center": "1", "a_center": "m", "gdot_pl_center": "1/s", "a_edge": "m",
-    "Lambda": "1", "m": "1", "Lambda_center": "1", "m_center": "1",
+    "Lambda": "1", "m": "1",
     "mean_gdot_pl": "1/s", "band_width": "m", "comminuted_width": "m",
     "plastic_work": "J/m^3", "fracture_energy": "J/m^3", "compaction_work": "J/m^3", "heat": "J/m^3",
     "dt": "s", "newton_its": "1", "y": "m", "x": "m",

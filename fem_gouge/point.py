@@ -58,7 +58,8 @@ class PointProblem:
         if self.breakage:
             rates.append(laws.a_rate(self.P, s, chi, a, stz))
         if self.transient:
-            rates += [laws.Lambda_rate(self.P, s, chi, a, stz), laws.mu_rate(self.P, s, chi, a, stz)]
+            rates += [laws.Lambda_rate(self.P, s, chi, a, stz),
+                      laws.mu_rate(self.P, s, chi, a, stz)]
         return np.array(rates)
 
     def jacobian(self, u):

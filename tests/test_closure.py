@@ -101,8 +101,9 @@ def _max_diff(ref, run, col):
 def test_transient_closure_relaxes_to_the_quasi_stationary_one():
     """STZ time scaled down by 10 and 100: the stress and grain-size differences from the
     quasi-stationary run shrink in proportion (measured: 1.6e-3, 2.9e-4, 3.2e-5 of the peak
-    stress, 1.0e-2, 5.6e-4, 8.2e-5 of a0 at factors 1, 0.1, 0.01).  tanh T with thermal noise rho > 0: the exchange of
-    stability at yield is then smooth (with T = 1, rho = 0 it is not: next test)."""
+    stress, 1.0e-2, 5.6e-4, 8.2e-5 of a0 at factors 1, 0.1, 0.01).  tanh T with thermal noise
+    rho > 0: the exchange of stability at yield is then smooth (with T = 1, rho = 0 it is not:
+    next test)."""
     base = load("homogeneous-fast").with_options(T_law="tanh", rho=1e-3, end_strain=0.6,
                                                  rtol=1e-8)
     qs, _ = simulate(base)
