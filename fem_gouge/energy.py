@@ -32,21 +32,23 @@ BAND_ENERGY_COLUMNS = BAND_INTEGRATED + (RESIDUAL,)         # the series columns
 def local_rates(P: Params, s, chi, a, chidot, adot, gdot_pl, Lambdadot=None) -> dict:
     """Pointwise energy rates (W/m^3) of Sec. VIII, one per INTEGRATED column.  gdot_pl: the
     plastic rate at (s, chi, a), which the callers have already; Lambdadot: dLambda/dt, by
-    default that of the quasi-stationary Lambda(chi) (laws.Lambda_rate)."""
+    default that of the quasi-stationary Lambda(chi) (laws.Lambda_qs_rate); the transient
+    closure passes its unknown's."""
     if Lambdadot is None:
-        Lambdadot = laws.Lambda_rate(P, chi, chidot)
+        Lambdadot = laws.Lambda_qs_rate(P, chi, chidot)
     return dict(plastic_work=laws.plastic_work_rate(P, s, gdot_pl),
                 fracture_energy=laws.fracture_rate(P, a, adot),
                 compaction_work=laws.compaction_rate(P, chi, a, chidot, adot, Lambdadot),
                 heat=laws.heat_rate(P, s, chi, a, gdot_pl, adot))
 
 
-def diffusion_rate(P: Params, s, chi, a, chidot):
+def diffusion_rate(P: Params, s, chi, a, chidot, stz=None):
     """The work rate of the diffusion term of eq:Xdot3, p C_eff gdot_pl div(D0 a^2 grad X)/V0
     = p eps_Z c0 (chidot - chi_source) (W/m^3): chidot the step's (source plus diffusion, the
     vertex rule making the source nodal; fem_gouge.forms), so that it also holds the Newton error
-    of the step's chi equation, as the compaction rate does."""
-    return P.p * P.eps_Z * P.c0 * (chidot - laws.chi_source(P, s, chi, a))
+    of the step's chi equation, as the compaction rate does.  stz: the transient closure's
+    (Lambda, mu) (laws.gdot_pl)."""
+    return P.p * P.eps_Z * P.c0 * (chidot - laws.chi_source(P, s, chi, a, stz))
 
 
 def residual(totals: dict):

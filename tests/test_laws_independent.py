@@ -322,7 +322,7 @@ def test_energy_rates(pname, state):
           P.kappa0 * math.exp(-p_th / P.p) * g * s, "fracture_rate = kappa gdot_pl s")
     # p dV/dt / V0 ~= p eps_Z [c0 (dchi/dt + 3 (da/dt / a) chi) + (2/chi^2) e^{-1/chi} dchi/dt]
     Lambdadot = 2.0 / chi ** 2 * math.exp(-1.0 / chi) * chidot
-    check(laws.Lambda_rate(P, chi, chidot), Lambdadot, "Lambda_rate")
+    check(laws.Lambda_qs_rate(P, chi, chidot), Lambdadot, "Lambda_qs_rate")
     want = P.p * P.eps_Z * (P.c0 * (chidot + 3.0 * adot / a * chi) + Lambdadot)
     check(laws.compaction_rate(P, chi, a, chidot, adot, Lambdadot), want, "compaction_rate")
     check(laws.heat_rate(P, s, chi, a, g, adot), ref_heat(P, s, chi, a, adot), "heat_rate")
