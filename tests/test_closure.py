@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fem_gouge import laws, load, simulate
+from fem_gouge import energy, laws, load, simulate
 from fem_gouge.params import Params, ParameterError
 
 # a state in flow with every term of eq:Lambda and eq:m non-zero: tanh T, rho > 0, breakage
@@ -145,5 +145,7 @@ def test_compaction_work_uses_the_transient_Lambda():
     qs_change = 2 * np.exp(-1 / chi[-1]) - 2 * np.exp(-1 / chi[0])
     assert abs(Lam[-1] - Lam[0] - qs_change) > 0.5 * abs(Lam[-1] - Lam[0])    # not the QS one
     assert s["compaction_work"][-1] == pytest.approx(expected, rel=1e-3)
-    total = s["fracture_energy"] + s["compaction_work"] + s["heat"]
-    np.testing.assert_allclose(total, s["plastic_work"], rtol=1e-12, atol=1e-6)
+    # heat from eq:Q: the first-law residual is the Lambda term the chi equation drops, here
+    # of the unknown Lambda (fem_gouge.energy.predicted_residual)
+    predicted = energy.predicted_residual(P, Lam[-1], Lam[0])
+    assert s["first_law_residual"][-1] == pytest.approx(predicted, rel=1e-2)
