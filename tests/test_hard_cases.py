@@ -85,7 +85,7 @@ def test_checks_detect_violations():
     # the first-law residual against -p eps_Z Delta<Lambda> - diffusion work: here
     # -12.5e6 * 1e-4 - 10 = -1260 J/m^3, allowed 0.5 * 1260 + 1e-5 * 1e6 = 640
     P = scenario.load("disorder-limited").params
-    row = dict(plastic_work=1e6, diffusion_work=10.0)
+    row = dict(plastic_work=1e6, diffusion_work=10.0, strain=0.05)
     assert check_first_law(P, dict(row, first_law_residual=-1260.0), 1e-4, 0.0, "") == []
     assert check_first_law(P, dict(row, first_law_residual=-1260.0 + 630.0), 1e-4, 0.0, "") == []
     assert check_first_law(P, dict(row, first_law_residual=-1260.0 - 650.0), 1e-4, 0.0,
@@ -94,6 +94,12 @@ def test_checks_detect_violations():
     assert check_first_law(P, dict(row, first_law_residual=np.nan), 1e-4, 0.0, "") != []
     # a residual that ignores the Lambda term (a closed budget) fails
     assert check_first_law(P, dict(row, first_law_residual=0.0), 1e-4, 0.0, "") != []
+    # at the onset of flow (3 J/m^3 of plastic work at strain 0.27) the work scale is s0 x strain:
+    # allowed 0.5 * 0.0026 + 1e-5 * s0 * 0.27 = 41 J/m^3 (the transient chibar = 0.09 hard case)
+    onset = dict(plastic_work=3.1, diffusion_work=0.0, strain=0.27)
+    Lam = 0.0026 / (P.p * P.eps_Z)
+    assert check_first_law(P, dict(onset, first_law_residual=0.02), Lam, 0.0, "") == []
+    assert check_first_law(P, dict(onset, first_law_residual=50.0), Lam, 0.0, "") != []
     # the transient closure's profiles (an m column): Lambda > 0 and m finite are checked too
     stz = dict(good, Lambda=np.full(3, 1e-8), m=np.full(3, 0.9))
     assert check_step(stz, None, 1e-4, "") == []

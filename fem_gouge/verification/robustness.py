@@ -27,8 +27,11 @@ from .. import runner
 from ..energy import DIFFUSION, RESIDUAL, predicted_residual
 from ..problem import A_ROUNDOFF, violations
 
-# allowed |first-law residual - predicted|: RTOL of the predicted residual plus ATOL of the plastic
-# work (at least 1 J/m^3).  The time-integration error of the hard cases is up to 6 % of the
+# allowed |first-law residual - predicted|: RTOL of the predicted residual plus ATOL of the work
+# scale, the plastic work or, before the flow has done much, s0 times the strain (what flow at the
+# yield stress would have done; at least 1 J/m^3): at the onset of a burst after long elastic
+# steps the plastic work is a few J/m^3 and its trapezoid error, ~1 % of it in the transient
+# closure at chibar = 0.09, is no sign of a wrong rate.  The time-integration error of the hard cases is up to 6 % of the
 # prediction (32 % with backward Euler, first order); a dropped Lambda-dot term is 100 %, a wrong
 # fracture or compaction rate many times more (docs/model.md, "Energy budget")
 FIRST_LAW_RTOL = 0.5
@@ -97,7 +100,8 @@ def check_first_law(P, row: dict, Lambda_now: float, Lambda_start: float, where:
     """The first-law residual of a band's series row against the one the model implies
     (energy.predicted_residual, from the mean Lambda now and at the start), in words."""
     predicted = predicted_residual(P, Lambda_now, Lambda_start, row[DIFFUSION])
-    allowed = FIRST_LAW_RTOL * abs(predicted) + FIRST_LAW_ATOL * max(abs(row["plastic_work"]), 1.0)
+    work = max(abs(row["plastic_work"]), P.s0 * row["strain"], 1.0)
+    allowed = FIRST_LAW_RTOL * abs(predicted) + FIRST_LAW_ATOL * work
     if not abs(row[RESIDUAL] - predicted) <= allowed:
         return [f"first-law residual {row[RESIDUAL]:.6g} J/m^3 {where}, the model's "
                 f"{predicted:.6g} (allowed difference {allowed:.3g})"]
