@@ -30,6 +30,16 @@ SERIES_COLUMNS = ("stress", "chi_center", "a_center", "gdot_pl_center", "a_edge"
                   "band_width", "comminuted_width") + ENERGY_COLUMNS
 
 
+def line_columns(y, i_center: int, i_edge: int, chi_y, a_y, g_y, a0: float) -> dict:
+    """The series columns taken along y (sorted nodes y; chi, a, gdot_pl there in the rows of
+    chi_y, a_y, g_y, one row per state): the values at the centre and the edge, the band width
+    (where gdot_pl exceeds half its maximum) and the comminuted width (where a < a0/2)."""
+    return dict(chi_center=chi_y[:, i_center], a_center=a_y[:, i_center],
+                gdot_pl_center=g_y[:, i_center], a_edge=a_y[:, i_edge],
+                band_width=level_set_width(y, g_y, 0.5 * g_y.max(axis=1)),
+                comminuted_width=level_set_width(y, a_y, 0.5 * a0, above=False))
+
+
 class AcceptedStep(NamedTuple):
     """One accepted step, as its outputs need it."""
     dt: float                  # its length
@@ -224,11 +234,9 @@ class BandOutputs:
             y, i0, iL = nodes.y, nodes.i_center, nodes.i_edge
             chi_y, a_y, g_y = nodes.along(np.stack([chi, np.broadcast_to(a, chi.shape), g]))
             mean_g = self._domain_means(g)
-        rows = dict(stress=np.asarray(s, dtype=float), chi_center=chi_y[:, i0],
-                    a_center=a_y[:, i0], gdot_pl_center=g_y[:, i0], a_edge=a_y[:, iL],
-                    mean_gdot_pl=mean_g,
-                    band_width=level_set_width(y, g_y, 0.5 * g_y.max(axis=1)),
-                    comminuted_width=level_set_width(y, a_y, 0.5 * self.P.a0, above=False))
+        rows = dict(stress=np.asarray(s, dtype=float), mean_gdot_pl=mean_g,
+                    **line_columns(y, i0, iL, chi_y, a_y, g_y, self.P.a0))
+        rows = {c: rows[c] for c in SERIES_COLUMNS if c in rows}
         rows.update({k: np.broadcast_to(v, rows["stress"].shape)
                      for k, v in energy_totals.items()})
         return rows

@@ -113,6 +113,28 @@ def p1_component_space(V):
     return Q, dofs // V.dofmap.index_map_bs
 
 
+def mixed_space(mesh, parts):
+    """The mixed space of `parts`, each (family, degree, components): ("CG", 1, 1) a scalar P1
+    field, ("DG", 0, 2) a cell-wise constant 2-vector (0.7+: basix.ufl.mixed_element of
+    basix.ufl.element(family, cell, degree, shape=...) and fem.functionspace)."""
+    if _NEW_API:
+        import basix.ufl
+        elements = [basix.ufl.element("Lagrange", mesh.basix_cell(), d, discontinuous=f == "DG",
+                                      shape=(n,) if n > 1 else ())
+                    for f, d, n in parts]
+        return fem.functionspace(mesh, basix.ufl.mixed_element(elements))
+    elements = [ufl.FiniteElement(f, mesh.ufl_cell(), d) if n == 1
+                else ufl.VectorElement(f, mesh.ufl_cell(), d, dim=n) for f, d, n in parts]
+    return fem.FunctionSpace(mesh, ufl.MixedElement(elements))
+
+
+def sub_space_dofs(V, i: int):
+    """(Vi, dofs): the collapsed sub-space i of the mixed space V and, for each local dof of
+    Vi (owned, then ghosts; blocked per node for a vector sub-space), its local dof in V."""
+    Vi, dofs = V.sub(i).collapse()
+    return Vi, np.asarray(dofs, dtype=np.int64)
+
+
 def function(V, name: str | None = None):
     return fem.Function(V, name=name) if name else fem.Function(V)
 

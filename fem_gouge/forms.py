@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import ufl
 from mpi4py import MPI
 
@@ -66,6 +67,34 @@ class Scales:
     @classmethod
     def of(cls, P: Params):
         return cls(chi=P.chi_hat0, a=P.a0, s=P.s0)
+
+
+@dataclass(frozen=True)
+class RowLayout:
+    """What the solver needs to know of each locally owned field row (and unknown) of a forms
+    object (its row_layout()): the scale of the unknown (Newton works on u / scale), the weight
+    of the residual row (the row is dt R_i / (weight_i scale_i): the lumped mass of a lumped
+    row), and optionally
+    positive    indices of the unknowns that must stay > 0 (None: all of them; chi and a)
+    algebraic   indices of rows without a time term (0 = R_i(u), e.g. equilibrium); all others
+                read (u_i - base_i)/h = f_i(u), whose Jacobian is the identity in scaled units
+    driven      indices of rows replaced by (u_i - base_i)/h = driven_rate_i (boundary data
+                given as a rate, so that every BDF integrates it exactly when it is constant)
+    """
+    scale: np.ndarray
+    weight: np.ndarray
+    positive: np.ndarray | None = None
+    algebraic: np.ndarray | None = None
+    driven: np.ndarray | None = None
+    driven_rate: np.ndarray | None = None
+
+    @classmethod
+    def blocked(cls, component_scales, lumped_mass: np.ndarray):
+        """Every row lumped, every unknown positive: P1 fields blocked per node with these
+        component scales (a band's chi, a)."""
+        comp = np.asarray(component_scales, dtype=float)
+        return cls(scale=np.tile(comp, len(lumped_mass) // len(comp)), weight=lumped_mass)
+
 
 
 class BandForms:
@@ -155,6 +184,12 @@ class BandForms:
         self.lumped_mass = b.array_r[:compat.owned_nodes(self.V) * bs].copy()
         self.volume = self.comm.allreduce(float(self.lumped_mass[0::bs].sum()), op=MPI.SUM)
 
+    def row_layout(self) -> RowLayout:
+        """Every row lumped, chi and a positive, scaled by chi_hat0 and a0 (Scales)."""
+        sc = self.scales
+        return RowLayout.blocked([{"chi": sc.chi, "a": sc.a}[c] for c in self.components],
+                                 self.lumped_mass)
+
     # --- the stress equation (a scalar; pieces assembled by the solver) -----------------------
     def s_residual(self, mean_gdot_pl: float, s: float) -> float:
         """R_s = (s - s_n)/dt - s_rate(gdot, <gdot_pl>) (eq:sdot2)."""
@@ -166,3 +201,145 @@ class BandForms:
         """d s_rate / d <gdot_pl> by a complex step (exact for the affine eq:sdot2)."""
         h = 1e-20 * max(1.0, abs(mean_gdot_pl))
         return float(complex_step(lambda g: laws.s_rate(self.P, self.gdot, g), mean_gdot_pl, h))
+
+
+TAU_FLOOR = 1e-12      # times s0: |tau| = sqrt(tau . tau + (TAU_FLOOR s0)^2), smooth at tau = 0
+
+
+class ElasticForms:
+    """The fields and UFL forms of one implicit step (u - base)/h = f(u) of the elastic layer
+    (antiplane shear, docs/layer.md "Elastic layers"): on the 2-D layer [0, W] x [-L, L] the
+    out-of-plane displacement w, the plastic shear strain vector gamma_pl, chi and (when it
+    evolves) a, with the stress vector tau = G (grad w - gamma_pl).
+
+    Unknowns (one mixed space V, fem_gouge.compat.mixed_space)
+        w      P1             quasi-static equilibrium div tau = 0 (algebraic rows); on y = +-L
+                              the driven rows dw/dt = gdot y, i.e. w = +-(L s_init/G + V t),
+                              V = gdot L; x = 0, W traction-free (natural)
+        gamma  DG0 2-vector   d gamma/dt = gdot_pl(|tau|, chi, a) tau / |tau| (vertex rule)
+        chi    P1             eq:chidot2 with s -> |tau| (its plastic work s gdot_pl is
+                              tau . d gamma/dt = |tau| gdot_pl)
+        a      P1             eq:adot3 with s -> |tau| (only when evolving; otherwise a0)
+
+    Residuals (dx_v the vertex rule, dx_e, dx_d fixed Gauss rules):
+
+        R_w[v]     = int tau . grad v dx_e - int w_extra v dx_e              (interior rows)
+        R_g[v]     = int [(gamma - gamma_n)/dt - gdot_pl tau/|tau|] . v dx_v
+        R_chi[v]   = as BandForms with s -> |tau|, plus its diffusion integral
+        R_a[v]     = as BandForms with s -> |tau|
+
+    With P1 w on triangles grad w is constant per cell, so tau is a cell constant (on
+    quadrilaterals it is for an x-invariant w), and equilibrium of an x-invariant state makes
+    tau_y the same in every cell: every node then sees one stress s, the chi and a rows are the
+    1-D band's, and the mean of the gamma rows is its <gdot_pl> (docs/layer.md).  |tau| has the
+    floor TAU_FLOOR s0 inside the square root so that the Jacobian is finite at tau = 0 (below
+    yield gdot_pl = 0, so the flow direction is never needed there).
+
+    gdot     imposed strain rate V/L (1/s); 0 holds the boundary values of w (manufactured
+             solutions)
+    L        the half-width: y in [-L, L] (the driven rows are the w nodes at |y| = L)
+    w_extra, chi_extra   UFL sources added to the w and chi equations (manufactured solutions)
+
+    Attributes used by the solver and the problem: V, u, u_n, dt, components, evolve_a,
+    evolve_s (False) and s = s_n = None (no global unknown), scales, row_layout(), F, J; for the outputs tau,
+    tau_norm, gdot_pl (UFL at the new state), chi, a, dx_v, volume.
+    """
+
+    def __init__(self, P: Params, mesh, gdot: float, L: float, *, evolve_a: bool | None = None,
+                 w_extra=None, chi_extra=None, diffusion_degree: int = DIFFUSION_DEGREE):
+        if compat.gdim(mesh) != 2:
+            raise ParameterError("kind 'elastic-layer' needs a 2-D mesh")
+        if diffusion_degree < 1:
+            raise ParameterError(f"diffusion_degree = {diffusion_degree}: must be >= 1")
+        self.P, self.mesh, self.gdot, self.L = P, mesh, float(gdot), float(L)
+        self.comm = compat.mesh_comm(mesh)
+        self.evolve_a = (P.kappa0 > 0) if evolve_a is None else bool(evolve_a)
+        self.evolve_s = False
+        self.s = self.s_n = None               # no global stress unknown
+        self.scales = Scales.of(P)
+        self.components = ("w", "gamma", "chi", "a") if self.evolve_a else ("w", "gamma", "chi")
+        parts = [("CG", 1, 1), ("DG", 0, 2), ("CG", 1, 1)] + [("CG", 1, 1)] * self.evolve_a
+        self.V = compat.mixed_space(mesh, parts)
+        self.u = compat.function(self.V, "u")
+        self.u_n = compat.function(self.V, "u_n")
+        self.dt = compat.constant(mesh, 1.0)
+
+        parts_u, parts_n = ufl.split(self.u), ufl.split(self.u_n)
+        tests = ufl.TestFunctions(self.V)
+        w, gam, chi = parts_u[:3]
+        gam_n, chi_n = parts_n[1], parts_n[2]
+        v_w, v_g, v_chi = tests[:3]
+        if self.evolve_a:
+            a, a_n, v_a = parts_u[3], parts_n[3], tests[3]
+        else:
+            a = a_n = compat.constant(mesh, P.a0)
+        self.w, self.gamma, self.chi, self.a, self.chi_n, self.a_n = w, gam, chi, a, chi_n, a_n
+        self.dx_v = compat.vertex_measure(mesh)
+        self.dx_e = compat.gauss_measure(mesh, 2)
+        self.dx_d = compat.gauss_measure(mesh, diffusion_degree)
+        dt = self.dt
+
+        tau = self.tau = P.G * (ufl.grad(w) - gam)
+        tn = self.tau_norm = ufl.sqrt(ufl.dot(tau, tau) + (TAU_FLOOR * P.s0) ** 2)
+        g = self.gdot_pl = laws.gdot_pl(P, tn, chi, a)
+        lumped = ufl.dot((gam - gam_n) / dt - g / tn * tau, v_g) \
+            + ((chi - chi_n) / dt - laws.chi_source(P, tn, chi, a)) * v_chi
+        if chi_extra is not None:
+            lumped = lumped - chi_extra * v_chi
+        if self.evolve_a:
+            lumped = lumped + ((a - a_n) / dt - laws.a_rate(P, tn, chi, a)) * v_a
+        elastic = ufl.dot(tau, ufl.grad(v_w))
+        if w_extra is not None:
+            elastic = elastic - w_extra * v_w
+        F = lumped * self.dx_v + elastic * self.dx_e
+        if P.D0 > 0:
+            a3 = a * a * a
+            F = F + ufl.dot(laws.diffusivity_chi(P, a) * ufl.grad(a3 * chi),
+                            ufl.grad(g * v_chi / a3)) * self.dx_d
+        self.F = F
+        self.J = ufl.derivative(F, self.u, ufl.TrialFunction(self.V))
+
+        # each component's collapsed space and the dof of V of each of its local dofs
+        self.n_owned = compat.owned_nodes(self.V) * compat.block_size(self.V)
+        self.sub = {name: compat.sub_space_dofs(self.V, i)
+                    for i, name in enumerate(self.components)}
+        self.Q = self.sub["chi"][0]                      # the scalar P1 space of chi
+        mass = compat.form(sum(tests[i] for i in (0, 2, 3)[:len(self.components) - 1])
+                           * self.dx_v + (v_g[0] + v_g[1]) * self.dx_v)
+        b = compat.create_vector(mass)
+        compat.assemble_vector_into(b, mass)
+        self.lumped_mass = b.array_r[:self.n_owned].copy()
+        chi_owned = self.owned("chi")
+        self.volume = self.comm.allreduce(float(self.lumped_mass[chi_owned].sum()), op=MPI.SUM)
+
+    def owned(self, name: str) -> np.ndarray:
+        """The owned dofs of V of component `name`, in the order of the owned dofs of its
+        collapsed space (blocked per cell for gamma)."""
+        Vi, d = self.sub[name]
+        n = compat.owned_nodes(Vi) * compat.block_size(Vi)
+        if np.any(d[:n] >= self.n_owned) or np.any(d[n:] < self.n_owned):
+            raise RuntimeError(f"the owned dofs of {name} are not owned dofs of V")
+        return d[:n]
+
+    def row_layout(self) -> RowLayout:
+        """Scales: w by L s0/G (the displacement at the yield strain), gamma by s0/G, chi and a
+        as the band; rows weighted by their lumped mass (the w rows by G times it: only a row
+        scaling of the equilibrium); chi and a positive; the interior w rows algebraic, those at |y| = L
+        driven at the rate gdot y."""
+        P, sc = self.P, self.scales
+        scale = np.empty(self.n_owned)
+        weight = self.lumped_mass.copy()
+        w_dofs, g_dofs = self.owned("w"), self.owned("gamma")
+        scale[w_dofs] = self.L * P.s0 / P.G
+        weight[w_dofs] *= P.G
+        scale[g_dofs] = P.s0 / P.G
+        positive = [self.owned("chi")]
+        scale[positive[0]] = sc.chi
+        if self.evolve_a:
+            positive.append(self.owned("a"))
+            scale[positive[1]] = sc.a
+        y = compat.dof_coordinates(self.sub["w"][0])[:len(w_dofs), 1]
+        edge = np.abs(np.abs(y) - self.L) <= 1e-9 * self.L
+        return RowLayout(scale=scale, weight=weight, positive=np.sort(np.concatenate(positive)),
+                         algebraic=w_dofs[~edge], driven=w_dofs[edge],
+                         driven_rate=self.gdot * y[edge])

@@ -68,8 +68,9 @@ def resolve(scn, overrides: dict | None = None) -> Scenario:
     return scn.with_options(**overrides) if overrides else scn
 
 
-# the problem class of each spatial dimension (Scenario.dim): module, class
-PROBLEMS = {0: ("point", "PointProblem"), 1: ("band", "BandProblem"), 2: ("band", "BandProblem")}
+# the problem class of each kind (Scenario.kind): module, class
+PROBLEMS = {"homogeneous": ("point", "PointProblem"), "band": ("band", "BandProblem"),
+            "layer": ("band", "BandProblem"), "elastic-layer": ("elastic", "ElasticLayerProblem")}
 
 
 def problem_comm(scn: Scenario, comm=None):
@@ -83,7 +84,7 @@ def problem_comm(scn: Scenario, comm=None):
 def build_problem(scn: Scenario, comm=None):
     """The problem of scn (PROBLEMS) on problem_comm(scn, comm)."""
     import importlib
-    module, name = PROBLEMS[scn.dim]
+    module, name = PROBLEMS[scn.kind]
     cls = getattr(importlib.import_module(f".{module}", __package__), name)
     return cls(scn, comm=problem_comm(scn, comm))
 

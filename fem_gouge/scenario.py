@@ -2,7 +2,7 @@
 fem_gouge/scenarios/) with a name, a kind and option tables:
 
     name = "homogeneous-fast"
-    kind = "homogeneous"          # homogeneous (0-D) | band (1-D) | layer (2-D)
+    kind = "homogeneous"          # homogeneous (0-D) | band (1-D) | layer | elastic-layer (2-D)
     description = "..."
     [params]    physical constants and model options  (fem_gouge.params.Params)
     [loading]   imposed strain rate, initial stress, end strain
@@ -31,7 +31,8 @@ import numpy as np
 from .params import MAX_LIST, Params, ParameterError, field_kind, option, validate_fields
 from .stepping import METHODS, StepperOptions
 
-KINDS = {"homogeneous": 0, "band": 1, "layer": 2}   # kind -> spatial dimension of its problem
+# kind -> spatial dimension of its problem
+KINDS = {"homogeneous": 0, "band": 1, "layer": 2, "elastic-layer": 2}
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 MAX_FILE_BYTES = 1 << 20          # a scenario file is a few hundred bytes; refuse above 1 MiB
 MAX_DESCRIPTION = 2000
@@ -258,6 +259,9 @@ class Scenario:
                 f"= {MAX_CORRELATION * self.mesh.W:g} m: the spectrum of the random p(x) "
                 "underflows (every mode's amplitude exp(-(pi m ell / W)^2 / 8) is 0); over the "
                 "layer such a field is a smooth tilt, not a random one")
+        if self.kind == "elastic-layer" and self.output.checkpoint_every:
+            raise ParameterError(f"checkpoint_every = {self.output.checkpoint_every}: kind "
+                                 "'elastic-layer' has no checkpoints yet; set it to 0")
         sol, g = self.solver, self.loading.gdot
         if not math.isfinite(self.loading.end_strain / g):
             raise ParameterError(f"gdot = {g!r}: the run time end_strain/gdot overflows")

@@ -108,8 +108,10 @@ class BorderedSolver:
         self.n_f = compat.owned_nodes(V) * self.bs
         self._u_owned = self._u_values[:self.n_f]
         # the storage of forms.s, forms.s_n and forms.dt, read and written in every callback
-        self._s_value, self._dt_value = compat.constant_array(fm.s), compat.constant_array(fm.dt)
-        self._s_n_value = compat.constant_array(fm.s_n)
+        # (forms without a global stress have s = s_n = None: zeros stand in)
+        self._s_value, self._s_n_value = (np.zeros(()) if c is None else compat.constant_array(c)
+                                          for c in (fm.s, fm.s_n))
+        self._dt_value = compat.constant_array(fm.dt)
         self.N_f = compat.global_nodes(V) * self.bs
         self.f0 = compat.node_range(V)[0] * self.bs
         self.has_s = fm.evolve_s
@@ -129,14 +131,14 @@ class BorderedSolver:
             self.G_ds_c = compat.form(fm.G_ds)
             self.b_F_ds = compat.create_vector(self.F_ds_c)
             self.b_G_du = compat.create_vector(self.G_du_c)
-        self.w = fm.lumped_mass                          # lumped mass per owned field row
+        layout = fm.row_layout()
+        self.w = layout.weight                           # weight per owned field row
+        self._positive = slice(0, self.n_f) if layout.positive is None else layout.positive
+        self._driven, self._driven_rate = layout.driven, layout.driven_rate
 
         # dimensionless scaling
         sc = fm.scales
-        comp_scale = np.array([{"chi": sc.chi, "a": sc.a}[c] for c in fm.components])
-        self.comp_scale = comp_scale
-        self.x_scale = np.concatenate([np.tile(comp_scale, self.n_f // self.bs),
-                                       [sc.s] * self.n_s])
+        self.x_scale = np.concatenate([layout.scale, [sc.s] * self.n_s])
         self.r_unit = np.concatenate([1.0 / (self.w * self.x_scale[:self.n_f]),
                                       [1.0 / sc.s] * self.n_s])   # times dt at evaluation
         self._x_scale_f = self.x_scale[:self.n_f]
@@ -149,8 +151,10 @@ class BorderedSolver:
         # PETSc objects
         self.x = PETSc.Vec().createMPI((self.n_loc, self.N), comm=self.comm)
         self.r = self.x.duplicate()
-        self._build_matrix()
-        self._global_col_scale = np.tile(comp_scale, self.N_f // self.bs)   # of the s row
+        # the scale of every field unknown (global numbering: the ranks' owned ranges in order)
+        self._global_col_scale = layout.scale if self.size == 1 else np.concatenate(
+            self.comm.allgather(layout.scale))
+        self._build_matrix(layout)
         self._jacobian_mode = "every"        # 'every' iteration, 'fresh' at the first, 'kept'
         self._newton, self._newton_it, self._verdict = None, 0, None
         self._convergence_test = None        # (test, max_it) last set on the SNES
@@ -163,7 +167,7 @@ class BorderedSolver:
         self.matrix_updates = 0              # changes of M, each one factorisation (LU)
 
     # --- the bordered matrix ------------------------------------------------------------------
-    def _build_matrix(self):
+    def _build_matrix(self, layout):
         compat.assemble_matrix_into(self.A_ff, self.J_c)
         ai, aj, _ = self.A_ff.getValuesCSR()
         ai = np.asarray(ai, dtype=np.int64)
@@ -185,16 +189,28 @@ class BorderedSolver:
         self._ai = new_ai.astype(PETSc.IntType)
         self._aj = new_aj.astype(PETSc.IntType)
         self._rows_of_entry = rows_of_entry
-        self._ff_col_scale = self.comp_scale[aj % self.bs]
+        self._ff_col_scale = self._global_col_scale[aj]
         self._vals = np.zeros(len(new_aj))
-        self._identity = np.zeros(len(new_aj))      # I in the CSR layout of M
+        self._identity = np.zeros(len(new_aj))      # I (time rows only) in the CSR layout of M
         rows = np.repeat(np.arange(len(new_ai) - 1), np.diff(new_ai))
         self._identity[new_aj == rows + self.f0] = 1.0
+        if layout.algebraic is not None:
+            self._identity[self._entries_of(new_ai, layout.algebraic)] = 0.0
+        self._driven_entries = None if layout.driven is None else \
+            self._entries_of(new_ai, layout.driven)
         M = PETSc.Mat().createAIJ(((self.n_loc, self.N), (self.n_loc, self.N)), comm=self.comm)
         M.setPreallocationCSR((self._ai, self._aj))
         M.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         M.assemble()
         self.M = M
+
+    @staticmethod
+    def _entries_of(ai: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Positions in the CSR arrays of every entry of the local rows `rows`."""
+        rows = np.asarray(rows, dtype=np.int64)
+        counts = ai[rows + 1] - ai[rows]
+        starts = np.repeat(ai[rows] - np.cumsum(counts) + counts, counts)
+        return starts + np.arange(counts.sum())
 
     # --- state <-> Newton vector ----------------------------------------------------------------
     def pack(self, out: np.ndarray | None = None) -> np.ndarray:
@@ -212,7 +228,7 @@ class BorderedSolver:
         anywhere (collective)."""
         xa = x.array_r
         fields = np.multiply(xa[:self.n_f], self._x_scale_f, out=self._u_owned)
-        bad = not fields.min(initial=np.inf) > 0.0
+        bad = not fields[self._positive].min(initial=np.inf) > 0.0
         if self.size > 1:
             compat.scatter_forward(self.forms.u)
             s = xa[self.n_f] * self.x_scale[self.n_f] if self.n_s else None
@@ -296,6 +312,10 @@ class BorderedSolver:
         row_scale = self._row_scale_for(float(self._dt_value))
         ra = r.array
         np.multiply(self._row_scale_f, self.b_F.array_r[:self.n_f], out=ra[:self.n_f])
+        if self._driven is not None:
+            d = self._driven
+            ra[d] = (self._u_owned[d] - self._un_values[d]
+                     - float(self._dt_value) * self._driven_rate) / self._x_scale_f[d]
         if self.has_s:
             mean = self._mean()
             if self.n_s:
@@ -337,6 +357,8 @@ class BorderedSolver:
                 J_ss = 1.0 / dt - k * G_ds
                 srow = np.concatenate([row * col_scale, [J_ss * sc]]) * dt / sc
                 vals[len(vals) - self.N:] = srow
+        if self._driven_entries is not None:
+            vals[self._driven_entries] = self._identity[self._driven_entries]
         np.divide(np.subtract(self._identity, vals, out=self._K), dt, out=self._K)
         self._K_h, self._K_valid = dt, True      # keep K = (I - J)/h for later steps
         self.jacobian_evaluations += 1
@@ -453,7 +475,7 @@ class BorderedSolver:
 
     def _positivity_precheck(self, x, y):
         """Halve the Newton step (PETSc: x_new = x - lambda y) until chi, a > 0 everywhere."""
-        lam = positive_fraction(x.array_r[:self.n_f], -y.array_r[:self.n_f])
+        lam = positive_fraction(x.array_r[self._positive], -y.array_r[self._positive])
         if self.size > 1:
             lam = self.comm.allreduce(lam, op=MPI.MIN)
         if lam < 1.0:

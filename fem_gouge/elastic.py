@@ -1,0 +1,335 @@
+"""The elastic layer (kind = 'elastic-layer'): antiplane shear of the 2-D layer [0, W] x [-L, L]
+with the stress a field, tau = G (grad w - gamma_pl), in quasi-static equilibrium div tau = 0,
+driven by w = +-(L s_init/G + V t) on y = +-L (V = gdot L), traction-free at x = 0 and W
+(docs/layer.md "Elastic layers"; the forms: fem_gouge.forms.ElasticForms).
+
+    prob = ElasticLayerProblem(scn)               # comm=MPI.COMM_WORLD
+    AdaptiveStepper(prob, scn.stepper_options()).run(scn.loading.end_strain / scn.loading.gdot)
+    prob.series_row(), prob.profile()
+
+The state (what the stepper sees) is the owned dofs of each component, one after the other:
+w, gamma (2 per cell), chi and, when it evolves, a.  w is algebraic (no error control: its
+error is that of gamma); the error blocks are gamma, chi and a.  The solver is the band's
+(fem_gouge.solver.BorderedSolver) without a global unknown: the forms' RowLayout marks the
+interior w rows algebraic and the boundary ones driven.
+
+Outputs: the band's series columns (stress = the domain mean of tau_y, which equilibrium makes
+the mean traction on y = +-L; the point values along the mid-line x = W/2 from nodal fields)
+plus elastic_energy (int |tau|^2/(2G) dA / |Omega|) and boundary_work (int stress gdot dt, the
+work of the boundary tractions per unit volume): elastic_energy - its initial value +
+plastic_work = boundary_work up to the time-integration error.  The nodal fields gdot_pl, |tau|
+and tau are the vertex-rule averages of their cell values around each node (at a node where
+every cell has the same tau, exactly the law there).
+"""
+from __future__ import annotations
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from . import compat, laws, problem
+from . import layer as layer_mod
+from . import mesh as mesh_mod
+from .band_outputs import MidLine, SERIES_COLUMNS as BAND_COLUMNS, line_columns
+from .energy import EnergyBudget
+from .forms import ElasticForms
+from .params import ParameterError
+from .solver import BorderedSolver
+
+SERIES_COLUMNS = BAND_COLUMNS + ("elastic_energy", "boundary_work")
+OUTPUT_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda", "tau_norm", "tau")
+PROFILE_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda", "tau_norm")
+
+
+class ElasticLayerProblem:
+    """The elastic-layer problem of a Scenario (fem_gouge.problem.Problem)."""
+
+    series_columns = SERIES_COLUMNS
+    series_batch = 1
+
+    def __init__(self, scn, comm=MPI.COMM_WORLD, mesh=None):
+        self.scn, self.P, self.comm = scn, scn.params, comm
+        self.mesh = mesh if mesh is not None else mesh_mod.from_options(comm, scn.mesh,
+                                                                         layer=True)
+        self.L = scn.mesh.L
+        self.forms = fm = ElasticForms(self.P, self.mesh, scn.loading.gdot, self.L)
+        self.solver = BorderedSolver(fm, scn.solver.newton_options())
+        self.n = fm.n_owned
+        # the state layout: each component's owned dofs of V in turn
+        owned = [fm.owned(c) for c in fm.components]
+        self._perm = np.concatenate(owned)
+        bounds = np.cumsum([0] + [len(o) for o in owned])
+        self.blocks = dict(zip(fm.components, (slice(b0, b1) for b0, b1 in
+                                               zip(bounds[:-1], bounds[1:]))))
+        self.outputs = ElasticOutputs(fm, self.L)
+        self.rejections = {}
+        self.t = 0.0
+        self._trial = False
+
+        # initial state: w = y s_init/G (uniform stress s_init), gamma = 0, chi of eq:x_init
+        # (modulated along x as on the thin layer), a = a0
+        ini, P = scn.initial, self.P
+        state = np.zeros(self.n)
+        Vw = fm.sub["w"][0]
+        y_w = compat.dof_coordinates(Vw)[:compat.owned_nodes(Vw), 1]
+        state[self.blocks["w"]] = y_w * scn.loading.s_init / P.G
+        xy = compat.dof_coordinates(fm.Q)[:compat.owned_nodes(fm.Q)]
+        state[self.blocks["chi"]] = ini.profile(xy[:, 1], self.L,
+                                                layer_mod.modulation(ini, self.mesh, xy[:, 0]))
+        if fm.evolve_a:
+            state[self.blocks["a"]] = P.a0
+        self.set_state(state)
+
+    # --- layouts: the state (components in turn) <-> the solver's (the dofs of V) -------------
+    def _to_solver(self, state: np.ndarray) -> np.ndarray:
+        out = np.empty(self.n)
+        out[self._perm] = state
+        return out
+
+    def _from_solver(self, values: np.ndarray) -> np.ndarray:
+        return values[self._perm]
+
+    # --- the accepted state ------------------------------------------------------------------
+    def set_state(self, state: np.ndarray):
+        """Make `state` (this problem's layout) the accepted state; the outputs restart from it
+        (collective)."""
+        self._accept_state(state)
+        self.outputs.reset()
+
+    def _accept_state(self, state):
+        self._state = np.array(state, dtype=float)
+        v = self._to_solver(self._state)
+        self.solver.set_iterate(v)
+        self.solver.set_base(v)
+        self._trial = False
+
+    def state(self) -> np.ndarray:
+        return self._state.copy()
+
+    @property
+    def stress(self) -> float:
+        """The mean shear stress tau_y (the mean traction on y = +-L) of the accepted state."""
+        return self.outputs.stress()
+
+    # --- stepping protocol --------------------------------------------------------------------
+    def magnitude(self, u: np.ndarray) -> np.ndarray:
+        """Error scales (fem_gouge.problem.magnitudes): chi^2, |a|; gamma by s0/G (an error
+        d gamma is a stress error G d gamma, measured against s0); w by L s0/G (not in the
+        error norm: w is algebraic)."""
+        P, b = self.P, self.blocks
+        m = np.empty_like(u)
+        m[b["w"]] = self.L * P.s0 / P.G
+        m[b["gamma"]] = P.s0 / P.G
+        a = u[b["a"]] if self.forms.evolve_a else 0.0
+        m[b["chi"]], m_a, _ = problem.magnitudes(P, u[b["chi"]], a, 0.0)
+        if self.forms.evolve_a:
+            m[b["a"]] = m_a
+        return m
+
+    def error_blocks(self) -> list:
+        """gamma, chi and (when it evolves) a; w is algebraic."""
+        return [self.blocks[c] for c in self.forms.components if c != "w"]
+
+    def rate(self) -> np.ndarray:
+        """du/dt at the accepted state (w: the driven rate on y = +-L, 0 inside)."""
+        self._trial = False
+        rate = self._from_solver(self.solver.rate(self._to_solver(self._state)))
+        rate[self.blocks["w"]] = self._w_rate()
+        return rate
+
+    def _w_rate(self) -> np.ndarray:
+        out = np.zeros(self.n)
+        layout = self.forms.row_layout()
+        out[layout.driven] = layout.driven_rate
+        return self._from_solver(out)[self.blocks["w"]]
+
+    def try_step(self, t: float, h: float, base=None, guess=None, newton=None,
+                 jacobian: str = "every"):
+        """As fem_gouge.band.BandProblem.try_step, states in this problem's layout."""
+        sol = self.solver
+        sol.set_base(self._to_solver(self._state if base is None else base))
+        sol.set_iterate(self._to_solver(self._state if guess is None else guess))
+        sol.set_step(h)
+        ok, its, reason = sol.solve(newton, jacobian)
+        if ok:
+            reason = self._check_trial()
+            ok = reason == ""
+        self._trial = ok
+        if not ok:
+            key = reason.split(" (")[0]
+            self.rejections[key] = self.rejections.get(key, 0) + 1
+            sol.set_iterate(self._to_solver(self._state))
+        return ok, its, reason
+
+    def _check_trial(self) -> str:
+        u, b = self.trial_state(), self.blocks
+        evolve_a = self.forms.evolve_a
+        flags = problem.violations(u[b["chi"]], u[b["a"]] if evolve_a else None,
+                                   self._state[b["a"]] if evolve_a else None,
+                                   finite=bool(np.isfinite(u).all()))
+        if self.comm.size > 1:
+            local = np.array(flags, dtype=np.int32)
+            flags = np.empty_like(local)
+            self.comm.Allreduce(local, flags, op=MPI.MAX)
+        return problem.reason(flags)
+
+    def trial_state(self) -> np.ndarray:
+        return self._from_solver(self.solver.iterate())
+
+    def accept(self, dt: float):
+        """Make the trial state the accepted one and compute its outputs (the forms hold it,
+        its step's base and h)."""
+        if not self._trial:
+            raise RuntimeError("accept() without a successful try_step()")
+        self._state = self.trial_state()
+        self._trial = False
+        self.t += dt
+        self.outputs.add(dt)
+
+    # --- outputs ------------------------------------------------------------------------------
+    def take_series(self) -> dict:
+        return self.outputs.take_series()
+
+    def series_row(self) -> dict:
+        return self.outputs.series_row()
+
+    def output_fields(self) -> dict:
+        return self.outputs.output_fields()
+
+    def profile(self) -> dict:
+        return self.outputs.profile()
+
+    def field_writer(self, path):
+        from .output import FieldWriter
+        return FieldWriter(self.comm, self.mesh, self.output_fields, path)
+
+    def checkpoint_state(self) -> dict:
+        raise ParameterError("checkpoints of kind 'elastic-layer' are not implemented: set "
+                             "checkpoint_every = 0 and do not interrupt such a run")
+
+    def restore_state(self, data: dict):
+        self.checkpoint_state()
+
+    def stats(self) -> dict:
+        sol = self.solver
+        return dict(snes_iterations=sol.total_its, linear_solves=sol.total_linear,
+                    jacobian_evaluations=sol.jacobian_evaluations,
+                    matrix_updates=sol.matrix_updates,
+                    cells=compat.num_cells_global(self.mesh), dofs=sol.N,
+                    rejections=dict(self.rejections))
+
+
+class ElasticOutputs:
+    """Series, nodal output fields and profiles of an ElasticForms state (the forms' u, u_n and
+    dt hold the accepted state, the base of its step and its h when add() is called)."""
+
+    def __init__(self, forms: ElasticForms, L: float):
+        self.forms, self.P, self.L, self.comm = forms, forms.P, L, forms.comm
+        P, fm = self.P, forms
+        Q = fm.Q
+        self.T = compat.p1_space(fm.mesh, 2)
+        self.fields = {name: compat.function(self.T if name == "tau" else Q, name)
+                       for name in OUTPUT_FIELDS}
+        self._values = {name: compat.values(f) for name, f in self.fields.items()}
+        self._chi_dofs = fm.sub["chi"][1]
+        self._a_dofs = fm.sub["a"][1] if fm.evolve_a else None
+        # nodal averages by the vertex rule: int f q dx_v / int q dx_v
+        q, qv = ufl.TestFunction(Q), ufl.TestFunction(self.T)
+        dx_v = fm.dx_v
+        self._nodal_forms = {"gdot_pl": compat.form(fm.gdot_pl * q * dx_v),
+                             "tau_norm": compat.form(fm.tau_norm * q * dx_v),
+                             "tau": compat.form(ufl.dot(fm.tau, qv) * dx_v)}
+        self._nodal_vecs = {k: compat.create_vector(f) for k, f in self._nodal_forms.items()}
+        self._mass = {}
+        for space, test, key in ((Q, q, "scalar"), (self.T, qv, "vector")):
+            m = compat.form((test if key == "scalar" else test[0] + test[1]) * dx_v)
+            b = compat.create_vector(m)
+            compat.assemble_vector_into(b, m)
+            self._mass[key] = b.array_r.copy()
+        # domain integrals (divided by |Omega|) of the series and energy rates
+        chidot = (fm.chi - fm.chi_n) / fm.dt
+        adot = (fm.a - fm.a_n) / fm.dt if fm.evolve_a else 0.0 * fm.chi
+        fracture = laws.fracture_rate(P, fm.a, adot)
+        compaction = laws.compaction_rate(P, fm.chi, fm.a, chidot, adot)
+        self._scalars = {k: compat.form(v) for k, v in dict(
+            stress=fm.tau[1] * fm.dx_e,
+            elastic_energy=ufl.dot(fm.tau, fm.tau) / (2.0 * P.G) * fm.dx_e,
+            mean_gdot_pl=fm.gdot_pl * dx_v,
+            plastic_work=fm.tau_norm * fm.gdot_pl * dx_v,
+            fracture_energy=fracture * dx_v,
+            compaction_work=compaction * dx_v).items()}
+        self._line = MidLine(fm.mesh)
+        self.energy = EnergyBudget()
+        self._boundary = EnergyBudget()      # its plastic_work total: int stress gdot dt
+        self._rows, self._row = [], None
+
+    def _integrals(self, names) -> dict:
+        local = np.array([compat.assemble_scalar_local(self._scalars[k]) for k in names])
+        total = self.comm.allreduce(local, op=MPI.SUM) if self.comm.size > 1 else local
+        return dict(zip(names, total / self.forms.volume))
+
+    def _set_fields(self, dt: float | None):
+        """The nodal fields of the current state; the plastic strain advanced by dt gdot_pl
+        (None: unchanged)."""
+        u, f = compat.values(self.forms.u), self._values
+        f["chi"][:] = u[self._chi_dofs]
+        f["a"][:] = u[self._a_dofs] if self._a_dofs is not None else self.P.a0
+        for name, form in self._nodal_forms.items():
+            b = self._nodal_vecs[name]
+            compat.assemble_vector_into(b, form)
+            n = len(b.array_r)
+            f[name][:n] = b.array_r / self._mass["vector" if name == "tau" else "scalar"]
+            compat.scatter_forward(self.fields[name])
+        if dt is not None:
+            f["plastic_strain"][:] += dt * f["gdot_pl"]
+        f["Lambda"][:] = laws.Lambda(self.P, f["chi"])
+
+    def _make_row(self, dt: float | None) -> dict:
+        ints = self._integrals(("stress", "elastic_energy", "mean_gdot_pl", "plastic_work",
+                                "fracture_energy", "compaction_work"))
+        rates = {k: ints[k] for k in ("plastic_work", "fracture_energy", "compaction_work")}
+        rates["heat"] = rates["plastic_work"] - rates["fracture_energy"] \
+            - rates["compaction_work"]
+        power = ints["stress"] * self.forms.gdot
+        if dt is not None:
+            self.energy.add(dt, rates)
+            self._boundary.add(dt, dict.fromkeys(self.energy.totals, power))
+        line = self._line.sample({k: self.fields[k] for k in ("chi", "a", "gdot_pl")})
+        y = line["y"]
+        i0, iL = int(np.argmin(np.abs(y))), int(np.argmin(np.abs(y - self.L)))
+        cols = line_columns(y, i0, iL, line["chi"][None], line["a"][None],
+                            line["gdot_pl"][None], self.P.a0)
+        row = {"stress": ints["stress"], "mean_gdot_pl": ints["mean_gdot_pl"],
+               **{k: float(v[0]) for k, v in cols.items()}, **self.energy.as_dict(),
+               "elastic_energy": ints["elastic_energy"],
+               "boundary_work": self._boundary.totals["plastic_work"]}
+        return {c: float(row[c]) for c in SERIES_COLUMNS}
+
+    def reset(self):
+        """Start from the forms' state: no plastic strain, no energy, no rows (collective)."""
+        self._values["plastic_strain"][:] = 0.0
+        self.energy, self._boundary = EnergyBudget(), EnergyBudget()
+        self._set_fields(None)
+        self._rows, self._row = [], self._make_row(None)
+
+    def add(self, dt: float):
+        self._set_fields(dt)
+        self._row = self._make_row(dt)
+        self._rows.append(self._row)
+
+    def stress(self) -> float:
+        return self._row["stress"]
+
+    def take_series(self) -> dict:
+        rows, self._rows = self._rows, []
+        return {c: np.array([r[c] for r in rows]) for c in SERIES_COLUMNS}
+
+    def series_row(self) -> dict:
+        return dict(self._row)
+
+    def output_fields(self) -> dict:
+        return self.fields
+
+    def profile(self) -> dict:
+        """y and PROFILE_FIELDS along the mid-line x = W/2 (every rank)."""
+        return self._line.sample({n: self.fields[n] for n in PROFILE_FIELDS})
