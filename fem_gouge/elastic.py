@@ -113,13 +113,14 @@ class ElasticLayerProblem:
 
     # --- stepping protocol --------------------------------------------------------------------
     def magnitude(self, u: np.ndarray) -> np.ndarray:
-        """Error scales (fem_gouge.problem.magnitudes): chi^2, |a|; gamma by s0/G (an error
-        d gamma is a stress error G d gamma, measured against s0); w by L s0/G (not in the
-        error norm: w is algebraic)."""
+        """Error scales (fem_gouge.problem.magnitudes): chi^2, |a|; each gamma component by
+        max(|gamma|, s0/G) (below the yield strain s0/G an error d gamma is a stress error
+        G d gamma measured against s0; past it, relative, as the plastic strain accumulates);
+        w by L s0/G (not in the error norm: w is algebraic)."""
         P, b = self.P, self.blocks
         m = np.empty_like(u)
         m[b["w"]] = self.L * P.s0 / P.G
-        m[b["gamma"]] = P.s0 / P.G
+        m[b["gamma"]] = np.maximum(np.abs(u[b["gamma"]]), P.s0 / P.G)
         a = u[b["a"]] if self.forms.evolve_a else 0.0
         m[b["chi"]], m_a, _ = problem.magnitudes(P, u[b["chi"]], a, 0.0)
         if self.forms.evolve_a:
