@@ -29,7 +29,7 @@ def cmd_list(args):
     from . import scenario as scenario_mod
     for name in scenario_mod.builtin_names():
         scn = scenario_mod.load(name)
-        print(f"{name:20s} {scn.kind:12s} {scn.description}")
+        print(f"{name:20s} {scn.kind:13s} {scn.description}")
 
 
 def cmd_show(args):

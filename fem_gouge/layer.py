@@ -18,6 +18,8 @@ Initial compactivity (eq:x_init extruded along x, its sech term modulated):
                            a smooth stationary field of unit variance and covariance
                            ~ exp(-dx^2 / ell^2) (ell: option correlation_length); a function of
                            the coordinate only, so identical on any number of ranks.
+                 'gaussian' p = exp(-(x - x_0 - W/2)^2 / ell^2): one weak spot on the mid-line
+                           (ell: option correlation_length, here the spot's half-width)
 """
 from __future__ import annotations
 
@@ -68,6 +70,8 @@ def perturbation(ini, x, W: float) -> np.ndarray:
         return np.cos(ini.wavenumber * (np.asarray(x, dtype=float) - 0.5 * W))
     if ini.perturbation == "random":
         return random_field(x, W, ini.correlation_length, ini.seed)
+    if ini.perturbation == "gaussian":
+        return np.exp(-((np.asarray(x, dtype=float) - 0.5 * W) / ini.correlation_length) ** 2)
     return np.zeros(np.shape(x))
 
 

@@ -33,6 +33,7 @@ UNITS = {
     "mean_gdot_pl": "1/s", "band_width": "m", "comminuted_width": "m",
     "plastic_work": "J/m^3", "fracture_energy": "J/m^3", "compaction_work": "J/m^3", "heat": "J/m^3",
     "dt": "s", "newton_its": "1", "y": "m", "x": "m",
+    "elastic_energy": "J/m^3", "boundary_work": "J/m^3", "tau_norm": "Pa",
 }
 
 

@@ -26,7 +26,7 @@ FIELDS = ("a", "gdot_pl")
 LOG_FIELDS = {"gdot_pl": 1e-12}    # drawn as log10(max(value, floor)) (1/s)
 UNIT_SCALE = {"a": 1e6}             # a drawn in um
 LABELS = {"a": "a (um)", "gdot_pl": "log10 gdot_pl (1/s)", "chi": "chi",
-          "plastic_strain": "plastic strain", "Lambda": "Lambda"}
+          "plastic_strain": "plastic strain", "Lambda": "Lambda", "tau_norm": "|tau| (Pa)"}
 
 
 def read_times(xdmf) -> np.ndarray:

@@ -71,9 +71,9 @@ class InitialChi:
                   bounds="(0, 700]", why="sech(k y / L) = 1/cosh overflows at the edges |y| = L "
                                         "for k > 710")
     perturbation: str = option("none", "-", "-", "eq:x_init", "2-D layer: the sech term times "
-                           "1 + amplitude p(x), p a 'cosine' mode or a 'random' field (unit "
-                           "variance)",
-                           check="choice", choices=("none", "cosine", "random"))
+                           "1 + amplitude p(x), p a 'cosine' mode, a 'random' field (unit "
+                           "variance) or a 'gaussian' spot exp(-(x - W/2)^2/ell^2)",
+                           check="choice", choices=("none", "cosine", "random", "gaussian"))
     amplitude: float = option(0.0, "epsilon", "1", "eq:x_init", "relative amplitude of p(x) (refused "
                           "where 1 + amplitude p(x) < 0 on the mesh)", check="nonnegative")
     wavenumber: float = option(6.283185307179586, "k_x", "rad/m", "-",
@@ -82,7 +82,8 @@ class InitialChi:
                    bounds=f"[0, {2**63 - 1}]", why="a seed is a 64-bit integer (TOML's range)")
     correlation_length: float = option(0.1, "ell", "m", "-", "random perturbation: correlation "
                                    "length of its Gaussian covariance exp(-dx^2/ell^2) (at most "
-                                   "10 W; refused if it needs more than 1e5 Fourier modes on W)")
+                                   "10 W; refused if it needs more than 1e5 Fourier modes on W); "
+                                   "gaussian: the spot's half-width ell")
 
     def __post_init__(self):
         validate_fields(self)

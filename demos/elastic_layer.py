@@ -1,0 +1,99 @@
+"""Elastic 2-D layer (issue 16), scene (a): a weak spot at x = W/2 of a long layer (W = 8 L,
+traction-free ends), scenario elastic-weak-spot, and the same initial state on the thin layer
+(kind 'layer': one uniform stress driven by the domain mean of gdot_pl).  In the elastic layer
+the band nucleates at the spot and its tips run along x, loading the gouge ahead of them; on
+the thin layer nothing can load a neighbour.
+
+The tip: the largest x on the mid-plane y = 0 where gdot_pl exceeds the imposed rate gdot,
+minus W/2 (0 while no node does), from the fields stored every output_every steps.
+
+Writes into results/demos/elastic_layer/ (elastic/ and thin/: each run's files, fields.xdmf
+with chi, a, gdot_pl, plastic_strain, Lambda, |tau| and the stress vector tau for ParaView)
+    tip.csv            time, strain, tip position of both runs
+    tip_position.png   tip position against time (and its speed)
+    elastic/layer_strain_<e>.png   pyvista renders of a, |tau| and log10 gdot_pl
+
+    mpirun -n 2 .venv/bin/python demos/elastic_layer.py            # the scenario's mesh
+    mpirun -n 2 .venv/bin/python demos/elastic_layer.py --coarse   # h_min 0.05, h_max 0.2
+"""
+import argparse
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+import fem_gouge
+from fem_gouge import render
+
+FIELDS = ("a", "tau_norm", "gdot_pl")
+
+
+def tip_positions(xdmf, W: float, threshold: float) -> np.ndarray:
+    """(time, tip) of every stored step: the largest x on y = 0 with gdot_pl > threshold,
+    minus W/2 (0 if none)."""
+    import meshio
+    out = []
+    with meshio.xdmf.TimeSeriesReader(str(xdmf)) as reader:
+        points, _ = reader.read_points_cells()
+        on = np.abs(points[:, 1]) < 1e-9 * W
+        x = points[on, 0]
+        for k in range(reader.num_steps):
+            t, data, _ = reader.read_data(k)
+            g = np.asarray(data["gdot_pl"]).reshape(len(points), -1)[on, 0]
+            flowing = x[g > threshold]
+            out.append((t, flowing.max() - 0.5 * W if flowing.size else 0.0))
+    return np.array(out)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--coarse", action="store_true", help="h_min = 0.05, h_max = 0.2")
+    parser.add_argument("--out", default="results/demos/elastic_layer")
+    args = parser.parse_args()
+    out = Path(args.out)
+    rank0 = MPI.COMM_WORLD.rank == 0
+    scn = fem_gouge.load("elastic-weak-spot")
+    if args.coarse:
+        scn = scn.with_options(h_min=0.05, h_max=0.2)
+    thin = dataclasses.replace(scn, name="elastic-weak-spot-thin", kind="layer")
+    results = {}
+    for key, s in (("elastic", scn), ("thin", thin)):
+        results[key] = fem_gouge.run(s, out=out / key, force=True, quiet=not rank0)
+    if not rank0:
+        return
+    g, W = scn.loading.gdot, scn.mesh.W
+    tips = {k: tip_positions(out / k / "fields.xdmf", W, g) for k in results}
+    rows = []
+    for k, tip in tips.items():
+        rows += [(k, t, t * g, x) for t, x in tip]
+    with open(out / "tip.csv", "w") as f:
+        f.write("run,time,strain,tip\n")
+        f.writelines(f"{k},{t:.9g},{e:.9g},{x:.9g}\n" for k, t, e, x in rows)
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (ax, ax_v) = plt.subplots(1, 2, figsize=(10, 4))
+    for k, tip in tips.items():
+        ax.plot(tip[:, 0], tip[:, 1], label=k)
+        moving = np.gradient(tip[:, 1], tip[:, 0]) if len(tip) > 2 else np.zeros(len(tip))
+        ax_v.plot(tip[:, 0], moving, label=k)
+    ax.set(xlabel="time (s)", ylabel="tip position x - W/2 (m)",
+           title=f"gdot_pl > {g:g}/s on y = 0")
+    ax_v.set(xlabel="time (s)", ylabel="tip speed (m/s)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "tip_position.png", dpi=120)
+    for k, tip in tips.items():
+        moved = tip[tip[:, 1] > 0]
+        first = f"first at strain {moved[0, 0] * g:.4f}" if len(moved) else "never"
+        print(f"{k}: tip {tip[-1, 1]:.3f} m at strain {tip[-1, 0] * g:.3f} ({first}); "
+              f"peak stress {results[k].series['stress'].max() / 1e6:.2f} MPa")
+    for path in render.render_strains(out / "elastic" / "fields.xdmf",
+                                      scn.output.output_strains, g, out / "elastic",
+                                      fields=FIELDS, window_size=(1500, 500)):
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
