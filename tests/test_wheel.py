@@ -79,7 +79,7 @@ def test_wheel_installs_and_runs_every_builtin_scenario_outside_the_repo(tmp_pat
     assert sorted(kinds) == sorted(p.stem for p in shipped), listing
 
     for name, kind in kinds.items():
-        coarse = LAYER_COARSE if kind == "layer" else []
+        coarse = LAYER_COARSE if kind in ("layer", "elastic-layer") else []
         _run([fem_gouge, "run", name, "--set", f"end_strain={END_STRAIN}", *coarse,
               "--out", f"out/{name}", "--quiet"], cwd=work)
         series = work / "out" / name / "series.csv"
