@@ -15,6 +15,7 @@ with chi, a, gdot_pl, plastic_strain, Lambda, |tau| and the stress vector tau fo
 
     mpirun -n 2 .venv/bin/python demos/elastic_layer.py            # the scenario's mesh
     mpirun -n 2 .venv/bin/python demos/elastic_layer.py --coarse   # h_min 0.05, h_max 0.2
+    .venv/bin/python demos/elastic_layer.py --coarse --W 2         # a short layer, ~2 min
 """
 import argparse
 import dataclasses
@@ -49,6 +50,7 @@ def tip_positions(xdmf, W: float, threshold: float) -> np.ndarray:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--coarse", action="store_true", help="h_min = 0.05, h_max = 0.2")
+    parser.add_argument("--W", type=float, help="a shorter layer (m), e.g. 2 for a quick look")
     parser.add_argument("--out", default="results/demos/elastic_layer")
     args = parser.parse_args()
     out = Path(args.out)
@@ -56,6 +58,8 @@ def main():
     scn = fem_gouge.load("elastic-weak-spot")
     if args.coarse:
         scn = scn.with_options(h_min=0.05, h_max=0.2)
+    if args.W:
+        scn = scn.with_options(W=args.W)
     thin = dataclasses.replace(scn, name="elastic-weak-spot-thin", kind="layer")
     results = {}
     for key, s in (("elastic", scn), ("thin", thin)):
