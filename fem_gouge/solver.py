@@ -32,6 +32,12 @@ Linear solvers (NewtonOptions.linear_solver, the scenario option of the same nam
   2-D layers and parallel runs.  The linear tolerance KRYLOV_RTOL keeps the Newton iterations
   those of the exact solve.
 
+Rows.  What the solver knows of the field rows comes from the forms' row_layout()
+(fem_gouge.forms.RowLayout): the scale of each unknown, the weight of each row, which unknowns
+must stay positive, which rows are algebraic (no time term: the elastic layer's equilibrium) and
+which are driven ((u - base)/h = a given rate: its boundary displacement).  A band's layout is
+every row lumped and every unknown positive.
+
 Scaling.  Newton runs on dimensionless unknowns x = u / scale (chi/chi_hat0, a/a0, s/s0) and
 dimensionless residuals dt R_i / (w_i scale_i) (w_i = lumped mass of node i; for s: dt R_s/s0),
 i.e. each row is "increment minus dt times rate" in units of its own unknown.  This diagonal
@@ -39,8 +45,8 @@ scaling does not change the Newton iterates; it makes the SNES norms (rtol on th
 the line search merit) weigh chi, a and s alike instead of being dominated by s in Pa.
 
 Newton with a kept Jacobian (`solve(newton=..., jacobian='kept')`, what the time stepper
-uses).  In the scaled unknowns the step Jacobian is exactly I - h K, K the Jacobian of the rates
-(the lumped time term is the identity), so K is kept from the last fresh evaluation and the matrix
+uses).  In the scaled unknowns the step Jacobian is exactly T - h K, K the Jacobian of the rates
+(the lumped time term T is the identity on the time rows, zero on algebraic ones), so K is kept from the last fresh evaluation and the matrix
 for a new h is rebuilt from it without any assembly; the factorisation is redone only when h
 changes (PETSc's PCSetUp skips it when the matrix is unchanged).  The iteration stops when the
 stepper's NewtonTest says so, on the update dy: the test runs in the line-search pre-check, where
@@ -372,7 +378,8 @@ class BorderedSolver:
         self.M.assemble()
 
     def _matrix_for_kept_jacobian(self, h: float):
-        """M <- I - h K (no assembly); a no-op when M already is that matrix."""
+        """M <- T - h K (no assembly; T the identity on the time rows); a no-op when M already
+        is that matrix."""
         if h != self._K_h:
             self._vals[:] = self._identity - h * self._K
             self._K_h = h
