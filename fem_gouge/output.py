@@ -35,6 +35,7 @@ UNITS = {
     "plastic_work": "J/m^3", "fracture_energy": "J/m^3", "compaction_work": "J/m^3", "heat": "J/m^3",
     "diffusion_work": "J/m^3", "first_law_residual": "J/m^3",
     "dt": "s", "newton_its": "1", "y": "m", "x": "m",
+    "elastic_energy": "J/m^3", "boundary_work": "J/m^3", "tau_norm": "Pa",
 }
 
 

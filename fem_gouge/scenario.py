@@ -2,7 +2,7 @@
 fem_gouge/scenarios/) with a name, a kind and option tables:
 
     name = "homogeneous-fast"
-    kind = "homogeneous"          # homogeneous (0-D) | band (1-D) | layer (2-D)
+    kind = "homogeneous"          # homogeneous (0-D) | band (1-D) | layer | elastic-layer (2-D)
     description = "..."
     [params]    physical constants and model options  (fem_gouge.params.Params)
     [loading]   imposed strain rate, initial stress, end strain
@@ -31,7 +31,8 @@ import numpy as np
 from .params import MAX_LIST, Params, ParameterError, field_kind, option, validate_fields
 from .stepping import METHODS, StepperOptions
 
-KINDS = {"homogeneous": 0, "band": 1, "layer": 2}   # kind -> spatial dimension of its problem
+# kind -> spatial dimension of its problem
+KINDS = {"homogeneous": 0, "band": 1, "layer": 2, "elastic-layer": 2}
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 MAX_FILE_BYTES = 1 << 20          # a scenario file is a few hundred bytes; refuse above 1 MiB
 MAX_DESCRIPTION = 2000
@@ -70,9 +71,9 @@ class InitialChi:
                   bounds="(0, 700]", why="sech(k y / L) = 1/cosh overflows at the edges |y| = L "
                                         "for k > 710")
     perturbation: str = option("none", "-", "-", "eq:x_init", "2-D layer: the sech term times "
-                           "1 + amplitude p(x), p a 'cosine' mode or a 'random' field (unit "
-                           "variance)",
-                           check="choice", choices=("none", "cosine", "random"))
+                           "1 + amplitude p(x), p a 'cosine' mode, a 'random' field (unit "
+                           "variance) or a 'gaussian' spot exp(-(x - W/2)^2/ell^2)",
+                           check="choice", choices=("none", "cosine", "random", "gaussian"))
     amplitude: float = option(0.0, "epsilon", "1", "eq:x_init", "relative amplitude of p(x) (refused "
                           "where 1 + amplitude p(x) < 0 on the mesh)", check="nonnegative")
     wavenumber: float = option(6.283185307179586, "k_x", "rad/m", "-",
@@ -81,7 +82,8 @@ class InitialChi:
                    bounds=f"[0, {2**63 - 1}]", why="a seed is a 64-bit integer (TOML's range)")
     correlation_length: float = option(0.1, "ell", "m", "-", "random perturbation: correlation "
                                    "length of its Gaussian covariance exp(-dx^2/ell^2) (at most "
-                                   "10 W; refused if it needs more than 1e5 Fourier modes on W)")
+                                   "10 W; refused if it needs more than 1e5 Fourier modes on W); "
+                                   "gaussian: the spot's half-width ell")
 
     def __post_init__(self):
         validate_fields(self)
@@ -259,6 +261,9 @@ class Scenario:
                 f"= {MAX_CORRELATION * self.mesh.W:g} m: the spectrum of the random p(x) "
                 "underflows (every mode's amplitude exp(-(pi m ell / W)^2 / 8) is 0); over the "
                 "layer such a field is a smooth tilt, not a random one")
+        if self.kind == "elastic-layer" and self.output.checkpoint_every:
+            raise ParameterError(f"checkpoint_every = {self.output.checkpoint_every}: kind "
+                                 "'elastic-layer' has no checkpoints yet; set it to 0")
         sol, g = self.solver, self.loading.gdot
         if not math.isfinite(self.loading.end_strain / g):
             raise ParameterError(f"gdot = {g!r}: the run time end_strain/gdot overflows")

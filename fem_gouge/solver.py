@@ -32,6 +32,12 @@ Linear solvers (NewtonOptions.linear_solver, the scenario option of the same nam
   2-D layers and parallel runs.  The linear tolerance KRYLOV_RTOL keeps the Newton iterations
   those of the exact solve.
 
+Rows.  What the solver knows of the field rows comes from the forms' row_layout()
+(fem_gouge.forms.RowLayout): the scale of each unknown, the weight of each row, which unknowns
+must stay positive, which rows are algebraic (no time term: the elastic layer's equilibrium) and
+which are driven ((u - base)/h = a given rate: its boundary displacement).  A band's layout is
+every row lumped and every unknown positive.
+
 Scaling.  Newton runs on dimensionless unknowns x = u / scale (chi/chi_hat0, a/a0, s/s0; with the
 transient closure also Lambda/(2 exp(-1/chi_hat0)) and mu) and
 dimensionless residuals dt R_i / (w_i scale_i) (w_i = lumped mass of node i; for s: dt R_s/s0),
@@ -40,8 +46,8 @@ scaling does not change the Newton iterates; it makes the SNES norms (rtol on th
 the line search merit) weigh chi, a and s alike instead of being dominated by s in Pa.
 
 Newton with a kept Jacobian (`solve(newton=..., jacobian='kept')`, what the time stepper
-uses).  In the scaled unknowns the step Jacobian is exactly I - h K, K the Jacobian of the rates
-(the lumped time term is the identity), so K is kept from the last fresh evaluation and the matrix
+uses).  In the scaled unknowns the step Jacobian is exactly T - h K, K the Jacobian of the rates
+(the lumped time term T is the identity on the time rows, zero on algebraic ones), so K is kept from the last fresh evaluation and the matrix
 for a new h is rebuilt from it without any assembly; the factorisation is redone only when h
 changes (PETSc's PCSetUp skips it when the matrix is unchanged).  The iteration stops when the
 stepper's NewtonTest says so, on the update dy: the test runs in the line-search pre-check, where
@@ -110,8 +116,10 @@ class BorderedSolver:
         self.n_f = compat.owned_nodes(V) * self.bs
         self._u_owned = self._u_values[:self.n_f]
         # the storage of forms.s, forms.s_n and forms.dt, read and written in every callback
-        self._s_value, self._dt_value = compat.constant_array(fm.s), compat.constant_array(fm.dt)
-        self._s_n_value = compat.constant_array(fm.s_n)
+        # (forms without a global stress have s = s_n = None: zeros stand in)
+        self._s_value, self._s_n_value = (np.zeros(()) if c is None else compat.constant_array(c)
+                                          for c in (fm.s, fm.s_n))
+        self._dt_value = compat.constant_array(fm.dt)
         self.N_f = compat.global_nodes(V) * self.bs
         self.f0 = compat.node_range(V)[0] * self.bs
         self.has_s = fm.evolve_s
@@ -131,20 +139,17 @@ class BorderedSolver:
             self.G_ds_c = compat.form(fm.G_ds)
             self.b_F_ds = compat.create_vector(self.F_ds_c)
             self.b_G_du = compat.create_vector(self.G_du_c)
-        self.w = fm.lumped_mass                          # lumped mass per owned field row
+        layout = fm.row_layout()
+        self.w = layout.weight                           # weight per owned field row
+        self._positive = slice(0, self.n_f) if layout.positive is None else layout.positive
+        self._driven, self._driven_rate = layout.driven, layout.driven_rate
 
         # dimensionless scaling
         sc = fm.scales
-        comp_scale = np.array([getattr(sc, c) for c in fm.components])
-        self.comp_scale = comp_scale
-        self.x_scale = np.concatenate([np.tile(comp_scale, self.n_f // self.bs),
-                                       [sc.s] * self.n_s])
+        self.x_scale = np.concatenate([layout.scale, [sc.s] * self.n_s])
         self.r_unit = np.concatenate([1.0 / (self.w * self.x_scale[:self.n_f]),
                                       [1.0 / sc.s] * self.n_s])   # times dt at evaluation
         self._x_scale_f = self.x_scale[:self.n_f]
-        # the entries that must stay positive (chi, a, Lambda; not mu): all, or a mask
-        self._positive = slice(None) if all(fm.positive) else \
-            np.tile(np.array(fm.positive), self.n_f // self.bs)
         # dt * r_unit for the dt of _row_scale_dt (dt changes between solves only)
         self._row_scale = np.empty(self.n_loc)
         self._row_scale_f = self._row_scale[:self.n_f]
@@ -154,8 +159,10 @@ class BorderedSolver:
         # PETSc objects
         self.x = PETSc.Vec().createMPI((self.n_loc, self.N), comm=self.comm)
         self.r = self.x.duplicate()
-        self._build_matrix()
-        self._global_col_scale = np.tile(comp_scale, self.N_f // self.bs)   # of the s row
+        # the scale of every field unknown (global numbering: the ranks' owned ranges in order)
+        self._global_col_scale = layout.scale if self.size == 1 else np.concatenate(
+            self.comm.allgather(layout.scale))
+        self._build_matrix(layout)
         self._jacobian_mode = "every"        # 'every' iteration, 'fresh' at the first, 'kept'
         self._newton, self._newton_it, self._verdict = None, 0, None
         self._convergence_test = None        # (test, max_it) last set on the SNES
@@ -168,7 +175,7 @@ class BorderedSolver:
         self.matrix_updates = 0              # changes of M, each one factorisation (LU)
 
     # --- the bordered matrix ------------------------------------------------------------------
-    def _build_matrix(self):
+    def _build_matrix(self, layout):
         compat.assemble_matrix_into(self.A_ff, self.J_c)
         ai, aj, _ = self.A_ff.getValuesCSR()
         ai = np.asarray(ai, dtype=np.int64)
@@ -190,16 +197,28 @@ class BorderedSolver:
         self._ai = new_ai.astype(PETSc.IntType)
         self._aj = new_aj.astype(PETSc.IntType)
         self._rows_of_entry = rows_of_entry
-        self._ff_col_scale = self.comp_scale[aj % self.bs]
+        self._ff_col_scale = self._global_col_scale[aj]
         self._vals = np.zeros(len(new_aj))
-        self._identity = np.zeros(len(new_aj))      # I in the CSR layout of M
+        self._identity = np.zeros(len(new_aj))      # I (time rows only) in the CSR layout of M
         rows = np.repeat(np.arange(len(new_ai) - 1), np.diff(new_ai))
         self._identity[new_aj == rows + self.f0] = 1.0
+        if layout.algebraic is not None:
+            self._identity[self._entries_of(new_ai, layout.algebraic)] = 0.0
+        self._driven_entries = None if layout.driven is None else \
+            self._entries_of(new_ai, layout.driven)
         M = PETSc.Mat().createAIJ(((self.n_loc, self.N), (self.n_loc, self.N)), comm=self.comm)
         M.setPreallocationCSR((self._ai, self._aj))
         M.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         M.assemble()
         self.M = M
+
+    @staticmethod
+    def _entries_of(ai: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Positions in the CSR arrays of every entry of the local rows `rows`."""
+        rows = np.asarray(rows, dtype=np.int64)
+        counts = ai[rows + 1] - ai[rows]
+        starts = np.repeat(ai[rows] - np.cumsum(counts) + counts, counts)
+        return starts + np.arange(counts.sum())
 
     # --- state <-> Newton vector ----------------------------------------------------------------
     def pack(self, out: np.ndarray | None = None) -> np.ndarray:
@@ -301,6 +320,10 @@ class BorderedSolver:
         row_scale = self._row_scale_for(float(self._dt_value))
         ra = r.array
         np.multiply(self._row_scale_f, self.b_F.array_r[:self.n_f], out=ra[:self.n_f])
+        if self._driven is not None:
+            d = self._driven
+            ra[d] = (self._u_owned[d] - self._un_values[d]
+                     - float(self._dt_value) * self._driven_rate) / self._x_scale_f[d]
         if self.has_s:
             mean = self._mean()
             if self.n_s:
@@ -342,6 +365,8 @@ class BorderedSolver:
                 J_ss = 1.0 / dt - k * G_ds
                 srow = np.concatenate([row * col_scale, [J_ss * sc]]) * dt / sc
                 vals[len(vals) - self.N:] = srow
+        if self._driven_entries is not None:
+            vals[self._driven_entries] = self._identity[self._driven_entries]
         np.divide(np.subtract(self._identity, vals, out=self._K), dt, out=self._K)
         self._K_h, self._K_valid = dt, True      # keep K = (I - J)/h for later steps
         self.jacobian_evaluations += 1
@@ -355,7 +380,8 @@ class BorderedSolver:
         self.M.assemble()
 
     def _matrix_for_kept_jacobian(self, h: float):
-        """M <- I - h K (no assembly); a no-op when M already is that matrix."""
+        """M <- T - h K (no assembly; T the identity on the time rows); a no-op when M already
+        is that matrix."""
         if h != self._K_h:
             self._vals[:] = self._identity - h * self._K
             self._K_h = h
@@ -469,8 +495,7 @@ class BorderedSolver:
     def _positivity_precheck(self, x, y):
         """Halve the Newton step (PETSc: x_new = x - lambda y) until chi, a (and Lambda) > 0
         everywhere."""
-        pos = self._positive
-        lam = positive_fraction(x.array_r[:self.n_f][pos], -y.array_r[:self.n_f][pos])
+        lam = positive_fraction(x.array_r[self._positive], -y.array_r[self._positive])
         if self.size > 1:
             lam = self.comm.allreduce(lam, op=MPI.MIN)
         if lam < 1.0:
