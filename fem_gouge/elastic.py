@@ -31,7 +31,7 @@ from . import compat, laws, problem
 from . import layer as layer_mod
 from . import mesh as mesh_mod
 from .band_outputs import MidLine, SERIES_COLUMNS as BAND_COLUMNS, line_columns
-from .energy import EnergyBudget
+from .energy import BAND_INTEGRATED, DIFFUSION, EnergyBudget, diffusion_rate, local_rates
 from .forms import ElasticForms
 from .params import ParameterError
 from .solver import BorderedSolver
@@ -250,17 +250,16 @@ class ElasticOutputs:
         # domain integrals (divided by |Omega|) of the series and energy rates
         chidot = (fm.chi - fm.chi_n) / fm.dt
         adot = (fm.a - fm.a_n) / fm.dt if fm.evolve_a else 0.0 * fm.chi
-        fracture = laws.fracture_rate(P, fm.a, adot)
-        compaction = laws.compaction_rate(P, fm.chi, fm.a, chidot, adot)
+        # the band's energy rates (fem_gouge.energy.local_rates, diffusion_rate) with s -> |tau|
+        rates = local_rates(P, fm.tau_norm, fm.chi, fm.a, chidot, adot, fm.gdot_pl)
+        rates[DIFFUSION] = diffusion_rate(P, fm.tau_norm, fm.chi, fm.a, chidot)
         self._scalars = {k: compat.form(v) for k, v in dict(
             stress=fm.tau[1] * fm.dx_e,
             elastic_energy=ufl.dot(fm.tau, fm.tau) / (2.0 * P.G) * fm.dx_e,
             mean_gdot_pl=fm.gdot_pl * dx_v,
-            plastic_work=fm.tau_norm * fm.gdot_pl * dx_v,
-            fracture_energy=fracture * dx_v,
-            compaction_work=compaction * dx_v).items()}
+            **{k: r * dx_v for k, r in rates.items()}).items()}
         self._line = MidLine(fm.mesh)
-        self.energy = EnergyBudget()
+        self.energy = EnergyBudget(BAND_INTEGRATED)
         self._boundary = EnergyBudget()      # its plastic_work total: int stress gdot dt
         self._rows, self._row = [], None
 
@@ -286,11 +285,8 @@ class ElasticOutputs:
         f["Lambda"][:] = laws.Lambda(self.P, f["chi"])
 
     def _make_row(self, dt: float | None) -> dict:
-        ints = self._integrals(("stress", "elastic_energy", "mean_gdot_pl", "plastic_work",
-                                "fracture_energy", "compaction_work"))
-        rates = {k: ints[k] for k in ("plastic_work", "fracture_energy", "compaction_work")}
-        rates["heat"] = rates["plastic_work"] - rates["fracture_energy"] \
-            - rates["compaction_work"]
+        ints = self._integrals(("stress", "elastic_energy", "mean_gdot_pl") + BAND_INTEGRATED)
+        rates = {k: ints[k] for k in BAND_INTEGRATED}
         power = ints["stress"] * self.forms.gdot
         if dt is not None:
             self.energy.add(dt, rates)
@@ -309,7 +305,7 @@ class ElasticOutputs:
     def reset(self):
         """Start from the forms' state: no plastic strain, no energy, no rows (collective)."""
         self._values["plastic_strain"][:] = 0.0
-        self.energy, self._boundary = EnergyBudget(), EnergyBudget()
+        self.energy, self._boundary = EnergyBudget(BAND_INTEGRATED), EnergyBudget()
         self._set_fields(None)
         self._rows, self._row = [], self._make_row(None)
 

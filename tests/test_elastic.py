@@ -13,6 +13,7 @@ from fem_gouge import compat, scenario
 from fem_gouge.band import BandProblem
 from fem_gouge.band_outputs import SERIES_COLUMNS
 from fem_gouge.elastic import ElasticLayerProblem
+from fem_gouge.energy import DIFFUSION, RESIDUAL
 from fem_gouge.forms import ElasticForms
 from fem_gouge.params import Params
 from fem_gouge.runner import simulate
@@ -39,7 +40,10 @@ def test_x_invariant_elastic_layer_reproduces_the_band():
     assert s1["stress"].max() > 15e6 and s1["a_center"][-1] < 0.5 * s1["a_center"][0]
     assert len(s1["time"]) == len(s2["time"])
     for key in ("time",) + SERIES_COLUMNS:
-        ref = max(np.abs(s1[key]).max(), 1e-300)
+        # the diffusion work (and the residual, beside it) hold the Newton error of the chi
+        # equation (fem_gouge.energy.diffusion_rate): judged against the plastic work
+        scale = s1["plastic_work"] if key in (DIFFUSION, RESIDUAL) else s1[key]
+        ref = max(np.abs(scale).max(), 1e-300)
         assert np.abs(s1[key] - s2[key]).max() <= 1e-8 * ref, key
     p1, p2 = band.profile(), layer.profile()
     np.testing.assert_allclose(p2["y"], p1["y"], atol=1e-13)
