@@ -83,6 +83,9 @@ class Batch:
         if scn.dim == 0:
             from .point import PointProblem
             return PointProblem(scn)
+        if scn.kind not in ("band", "layer"):
+            raise ParameterError(f"{scn.name}: a batch runs homogeneous, band and layer "
+                                 f"scenarios, not kind {scn.kind!r}")
         from .band import BandProblem
         key = (scn.dim, repr(scn.mesh))
         mesh = self._meshes.get(key)

@@ -198,18 +198,17 @@ def check_data(data: Data, scn):
 
 # --- the forward model --------------------------------------------------------------------------
 def model_curves(scn, strains: np.ndarray, observables) -> dict:
-    """The scenario's observables at the given (increasing) strains: one run of
-    runner.simulate to the last strain, its series interpolated (monotone cubic, PCHIP)
-    between the accepted steps.  The one place a fit runs the model (a batch engine that reuses
-    compiled forms across parameter sets can replace it)."""
+    """The scenario's observables at the given (increasing) strains: one run to the last
+    strain, its series interpolated (monotone cubic, PCHIP) between the accepted steps.  The one
+    place a fit runs the model: through fem_gouge.batch, whose band forms take the parameters as
+    Constants, so that a new parameter value does not compile the forms again."""
     from scipy.interpolate import PchipInterpolator
 
-    from .runner import SolverError, simulate
-    run = scn.with_options(end_strain=float(strains[-1]), plots=False)
-    try:
-        series, _ = simulate(run)
-    except SolverError as exc:
-        raise FitError(f"the model fails: {exc}") from None
+    from .batch import Batch
+    result = Batch(scn.with_options(end_strain=float(strains[-1]))).run()
+    if result.series is None:
+        raise FitError(f"the model fails: {result.error}")
+    series = result.series
     g = series["strain"]
     columns = {"stress": series["stress"], "volume_strain": series["compaction_work"] / scn.params.p}
     if "a" in series:
