@@ -129,10 +129,11 @@ def load_data(path) -> Data:
     bad = np.flatnonzero(np.diff(strain) <= 0)
     if bad.size:
         i = int(bad[0])
+        after, before = float(strain[i + 1]), float(strain[i])    # repr 0.1, not np.float64(0.1)
         raise ParameterError(f"data file {path}: strain must increase strictly; line "
-                             f"{line_of[i + 1]} ({strain[i + 1]!r}) follows {strain[i]!r}")
+                             f"{line_of[i + 1]} ({after!r}) follows {before!r}")
     if strain[0] < 0:
-        raise ParameterError(f"data file {path}: negative strain {strain[0]!r} (the model starts "
+        raise ParameterError(f"data file {path}: negative strain {float(strain[0])!r} (the model starts "
                              "at strain 0)")
     values = {n: table[n] for n in OBSERVABLES if n in table}
     sigma = {}
