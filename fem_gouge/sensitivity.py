@@ -49,7 +49,7 @@ from .sweep import check_jobs
 DEFAULT_RANGES = {"kappa0": (0.5, 2.0), "c0": (0.5, 2.0), "chi_hat0": (0.9, 1.1),
                   "s0": (0.8, 1.2), "eps0": (2 / 3, 4 / 3), "eps_Z": (0.6, 1.4),
                   "R0": (0.5, 2.0), "chibar": (0.9, 1.1), "chip": (0.5, 1.5), "k": (0.5, 2.0)}
-DEFAULT_N = 64            # base points: 64 x 12 = 768 band runs, ~2.5-4 min at 3.3-4.8 runs/s
+DEFAULT_N = 64            # base points: 64 x 12 = 768 band runs: ~1 min at 12.6 runs/s (2 idle cores)
 CONFIDENCE = 0.95
 RESAMPLES = 100           # bootstrap resamples of the confidence intervals
 MIN_N = 4
