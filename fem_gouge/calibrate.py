@@ -582,7 +582,7 @@ def write(claim, scn, data: Data, result: FitResult) -> Path:
     """Into the claimed directory (claim): fit.json (the report: fitted values, standard
     errors, correlations, singular values, the scenario's options, the data's source and
     comments), fit.csv (data, model, residual per observable), fit.png, and with posterior
-    samples posterior.csv and corner.png; then publish it."""
+    samples posterior.csv and corner.png (Claim.publishing publishes it)."""
     from . import output, plots
     stage = claim.stage
     report = dict(scenario=scn.name, data=data.source, data_comments=data.comments,
@@ -607,5 +607,4 @@ def write(claim, scn, data: Data, result: FitResult) -> Path:
         np.savetxt(stage / "posterior.csv", result.posterior, delimiter=",",
                    header=",".join(result.names), comments="")
         plots.corner_plot(result.posterior, result.names, result.values, stage / "corner.png")
-    claim.publish()
     return claim.out

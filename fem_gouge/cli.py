@@ -154,18 +154,13 @@ def cmd_fit(args):
     log = (lambda *a: None) if args.quiet else (lambda text: print(text, flush=True))
     bounds = _pairs(args.bounds, "--bounds", _interval)
     claim = calibrate.claim(out, args.force, data)      # refused before the work, not after
-    try:
+    with claim.publishing():
         result = calibrate.fit(scn, data, names, bounds=bounds, weights=weights, sigmas=sigmas,
                                max_rel_error=args.max_rel_error, log=log)
         if args.mcmc:
             calibrate.sample_posterior(scn, data, result, weights, sigmas, walkers=args.walkers,
                                        steps=args.steps, burn=args.burn, seed=args.seed, log=log)
         out = calibrate.write(claim, scn, data, result)
-    except BaseException:
-        claim.discard()
-        raise
-    finally:
-        claim.release()
     if not args.quiet:
         print(result.table())
         print(f"fit: {result.evaluations} model runs in {result.wall_s:.1f} s; report in {out}/")

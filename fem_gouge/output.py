@@ -111,6 +111,20 @@ class Claim:
             shutil.rmtree(old, ignore_errors=True)
         self.stage = self.out
 
+    @contextlib.contextmanager
+    def publishing(self):
+        """For a command that fills its staging directory in one go (sweep, sensitivity, fit):
+        yields the staging directory; publishes it when the block ends, discards it if the block
+        or the publishing raises, and releases the lock either way."""
+        try:
+            yield self.stage
+            self.publish()
+        except BaseException:
+            self.discard()
+            raise
+        finally:
+            self.release()
+
     def put_back(self):
         """A resumed run that ends early goes back where it was: DIR, or the staging directory
         a killed run left (which `fem-gouge run` then still refuses to discard unforced)."""

@@ -191,10 +191,8 @@ def study(scenario="disorder-limited", out="results/sensitivity", n: int = DEFAU
     bounds = ranges(scn, ranges_file)
     X = sample(bounds, n, seed)
     sets = [dict(zip(bounds, map(float, x))) for x in X]
-    claim = output.claim_new(Path(out), force)
-    stage = claim.stage
     t0 = time.perf_counter()
-    try:
+    with output.claim_new(Path(out), force).publishing() as stage:
         log(f"sensitivity {scn.name}: {len(sets)} band runs ({n} base points x "
             f"{len(bounds) + 2}) in {jobs} process(es)")
         logged = [0]
@@ -232,12 +230,6 @@ def study(scenario="disorder-limited", out="results/sensitivity", n: int = DEFAU
             "base_points_used": {name: indices_n for name, indices_n in
                                  ((r["observable"], r["n"]) for r in rows)},
             "versions": output.versions()})
-        claim.publish()
-    except BaseException:
-        claim.discard()
-        raise
-    finally:
-        claim.release()
     log(f"sensitivity: {len(sets)} runs in {wall:.0f} s ({len(sets) / wall:.1f} runs/s), "
         f"{failed} failed; indices in {Path(out) / 'indices.csv'}")
     return rows

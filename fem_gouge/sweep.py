@@ -139,10 +139,8 @@ def sweep(base: str, chibars, gdots, kappa0s=(0.1, 0.0), out="results/sweep", ov
         except ParameterError as exc:
             raise ParameterError(f"sweep case {case.name}: {exc}") from None
     out = Path(out)
-    claim = output.claim_new(out, force)
-    stage = claim.stage
     rows = []
-    try:
+    with output.claim_new(out, force).publishing() as stage:
         with ProcessPoolExecutor(max_workers=min(jobs, len(cases)), mp_context=get_context("spawn"),
                                  initializer=quiet_jit_logs, initargs=(verbose,)) as pool:
             futures = [pool.submit(_run_case, base, overrides, chip_ratio, case,
@@ -159,10 +157,4 @@ def sweep(base: str, chibars, gdots, kappa0s=(0.1, 0.0), out="results/sweep", ov
                 w.writerow({c: row.get(c, "") for c in COLUMNS})
         from .plots import regime_map
         regime_map(rows, stage / "regime_map.png", base=scn)
-        claim.publish()
-    except BaseException:
-        claim.discard()
-        raise
-    finally:
-        claim.release()
     return rows
