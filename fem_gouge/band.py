@@ -29,7 +29,7 @@ from .forms import BandForms
 from .solver import BorderedSolver
 
 
-class BandProblem:
+class BandProblem(problem.MeshOutputs):
     """The band (or layer) problem of a Scenario on its mesh (or on `mesh` if given); runtime:
     the parameters that enter the forms as Constants (fem_gouge.forms, RUNTIME_PARAMS), so
     that problems of other values of them reuse the compiled forms (fem_gouge.batch)."""
@@ -167,22 +167,7 @@ class BandProblem:
         self.outputs.add(AcceptedStep(dt, compat.constant_value(self.forms.dt), self._stress,
                                       self._fields, sol.base_fields().copy()))
 
-    # --- outputs (fem_gouge.band_outputs) ---------------------------------------------------
-    def take_series(self) -> dict:
-        return self.outputs.take_series()
-
-    def series_row(self) -> dict:
-        return self.outputs.series_row()
-
-    def output_fields(self) -> dict:
-        return self.outputs.output_fields()
-
-    def profile(self) -> dict:
-        return self.outputs.profile()
-
-    def field_writer(self, path):
-        from .output import FieldWriter
-        return FieldWriter(self.comm, self.mesh, self.output_fields, path)
+    # outputs: problem.MeshOutputs, from self.outputs
 
     # --- checkpoint/restart -------------------------------------------------------------------
     def checkpoint_state(self) -> dict:

@@ -41,7 +41,7 @@ OUTPUT_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda", "tau_norm", 
 PROFILE_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda", "tau_norm")
 
 
-class ElasticLayerProblem:
+class ElasticLayerProblem(problem.MeshOutputs):
     """The elastic-layer problem of a Scenario (fem_gouge.problem.Problem)."""
 
     series_columns = SERIES_COLUMNS
@@ -187,22 +187,7 @@ class ElasticLayerProblem:
         self.t += dt
         self.outputs.add(dt)
 
-    # --- outputs ------------------------------------------------------------------------------
-    def take_series(self) -> dict:
-        return self.outputs.take_series()
-
-    def series_row(self) -> dict:
-        return self.outputs.series_row()
-
-    def output_fields(self) -> dict:
-        return self.outputs.output_fields()
-
-    def profile(self) -> dict:
-        return self.outputs.profile()
-
-    def field_writer(self, path):
-        from .output import FieldWriter
-        return FieldWriter(self.comm, self.mesh, self.output_fields, path)
+    # outputs: problem.MeshOutputs, from self.outputs
 
     def checkpoint_state(self) -> dict:
         raise ParameterError("checkpoints of kind 'elastic-layer' are not implemented: set "

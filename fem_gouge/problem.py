@@ -15,6 +15,28 @@ VIOLATIONS = ("non-finite state", "chi <= 0", "a <= 0", "a increased (a must be 
               "Lambda <= 0")
 
 
+class MeshOutputs:
+    """The output half of problem.Problem for a problem on a mesh (BandProblem,
+    ElasticLayerProblem), delegated to its outputs object (self.outputs: series rows, profiles,
+    output fields) and written to XDMF on self.comm, self.mesh."""
+
+    def take_series(self) -> dict:
+        return self.outputs.take_series()
+
+    def series_row(self) -> dict:
+        return self.outputs.series_row()
+
+    def output_fields(self) -> dict:
+        return self.outputs.output_fields()
+
+    def profile(self) -> dict:
+        return self.outputs.profile()
+
+    def field_writer(self, path):
+        from .output import FieldWriter
+        return FieldWriter(self.comm, self.mesh, self.output_fields, path)
+
+
 class Steppable(Protocol):
     """What the time stepper (fem_gouge.stepping.AdaptiveStepper) asks of a problem.  A state
     is an array of the problem's locally owned entries; every method is collective on comm."""
