@@ -24,3 +24,15 @@ def mpirun(n, *args, timeout=900):
                OMPI_MCA_rmaps_base_oversubscribe="1")
     return subprocess.run(["mpirun", "-n", str(n), sys.executable, *map(str, args)], env=env,
                           capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def mpirun_npz(n, tmp_path, script_text: str, name: str, *args):
+    """Write script_text to tmp_path/<name>.py, run it under mpirun with n ranks as
+    `script OUT.npz ARGS...` and return the .npz it wrote (numpy.load)."""
+    import numpy as np
+    script = tmp_path / f"{name}.py"
+    script.write_text(script_text)
+    out = tmp_path / f"{name}_np{n}_{'_'.join(map(str, args))}.npz"
+    proc = mpirun(n, script, out, *args, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return np.load(out)

@@ -9,7 +9,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from conftest import mpirun
+from conftest import mpirun_npz
 
 SCRIPT = textwrap.dedent('''
     import sys
@@ -42,12 +42,7 @@ SCRIPT = textwrap.dedent('''
 
 
 def run(n, tmp_path, solver):
-    script = tmp_path / "layer_run.py"
-    script.write_text(SCRIPT)
-    out = tmp_path / f"np{n}_{solver}.npz"
-    proc = mpirun(n, script, out, solver, timeout=600)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    return np.load(out)
+    return mpirun_npz(n, tmp_path, SCRIPT, "layer_run", solver)
 
 
 @pytest.mark.mpi
