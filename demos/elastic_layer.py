@@ -1,11 +1,13 @@
-"""Elastic 2-D layer (issue 16), scene (a): a weak spot at x = W/2 of a long layer (W = 8 L,
-traction-free ends), scenario elastic-weak-spot, and the same initial state on the thin layer
-(kind 'layer': one uniform stress driven by the domain mean of gdot_pl).  In the elastic layer
-the band nucleates at the spot and its tips run along x, loading the gouge ahead of them; on
-the thin layer nothing can load a neighbour.
+"""Elastic 2-D layer (issue 16), scene (a): a weak spot in a periodic layer 8 L long, computed
+as its mirror half [0, 4 L] with traction-free ends and the spot at x = 0 (scenario
+elastic-weak-spot, docs/layer.md), and the same initial state on the thin layer (kind 'layer':
+one uniform stress driven by the domain mean of gdot_pl).  In the elastic layer the band
+nucleates at the spot and its tip runs along x, loading the gouge ahead of it; on the thin
+layer nothing can load a neighbour.
 
-The tip: the largest x on the mid-plane y = 0 where gdot_pl exceeds the imposed rate gdot,
-minus W/2 (0 while no node does), from the fields stored every output_every steps.
+The tip: how far from the spot the mid-plane y = 0 flows faster than the imposed rate gdot
+(fem_gouge.widths.level_set_reach; the elastic run's series column tip, at every step; for the
+thin layer from its fields stored every output_every steps).
 
 Writes into results/demos/elastic_layer/ (elastic/ and thin/: each run's files, fields.xdmf
 with chi, a, gdot_pl, plastic_strain, Lambda, |tau| and the stress vector tau for ParaView)
@@ -15,7 +17,7 @@ with chi, a, gdot_pl, plastic_strain, Lambda, |tau| and the stress vector tau fo
 
     mpirun -n 2 .venv/bin/python demos/elastic_layer.py            # the scenario's mesh
     mpirun -n 2 .venv/bin/python demos/elastic_layer.py --coarse   # h_min 0.05, h_max 0.2
-    .venv/bin/python demos/elastic_layer.py --coarse --W 2         # a short layer, ~2 min
+    .venv/bin/python demos/elastic_layer.py --coarse --W 1         # a short layer, ~1 min
 """
 import argparse
 import dataclasses
@@ -25,25 +27,25 @@ import numpy as np
 from mpi4py import MPI
 
 import fem_gouge
-from fem_gouge import render
+from fem_gouge import layer, render
+from fem_gouge.widths import level_set_reach
 
 FIELDS = ("a", "tau_norm", "gdot_pl")
 
 
-def tip_positions(xdmf, W: float, threshold: float) -> np.ndarray:
-    """(time, tip) of every stored step: the largest x on y = 0 with gdot_pl > threshold,
-    minus W/2 (0 if none)."""
+def tip_positions(xdmf, x_c: float, threshold: float) -> np.ndarray:
+    """(time, tip) of every step stored in xdmf: level_set_reach of gdot_pl along y = 0 from
+    x_c (what the elastic kind's series column tip measures at every step)."""
     import meshio
     out = []
     with meshio.xdmf.TimeSeriesReader(str(xdmf)) as reader:
         points, _ = reader.read_points_cells()
-        on = np.abs(points[:, 1]) < 1e-9 * W
-        x = points[on, 0]
+        on = np.flatnonzero(np.abs(points[:, 1]) < 1e-9 * np.abs(points).max())
+        on = on[np.argsort(points[on, 0], kind="stable")]
         for k in range(reader.num_steps):
             t, data, _ = reader.read_data(k)
             g = np.asarray(data["gdot_pl"]).reshape(len(points), -1)[on, 0]
-            flowing = x[g > threshold]
-            out.append((t, flowing.max() - 0.5 * W if flowing.size else 0.0))
+            out.append((t, level_set_reach(points[on, 0], g, threshold, x_c)))
     return np.array(out)
 
 
@@ -66,8 +68,11 @@ def main():
         results[key] = fem_gouge.run(s, out=out / key, force=True, quiet=not rank0)
     if not rank0:
         return
-    g, W = scn.loading.gdot, scn.mesh.W
-    tips = {k: tip_positions(out / k / "fields.xdmf", W, g) for k in results}
+    g = scn.loading.gdot
+    series = results["elastic"].series
+    tips = {"elastic": np.column_stack([series["time"], series["tip"]]),
+            "thin": tip_positions(out / "thin" / "fields.xdmf",
+                                  layer.center(scn.initial, scn.mesh.W), g)}
     rows = []
     for k, tip in tips.items():
         rows += [(k, t, t * g, x) for t, x in tip]
@@ -82,7 +87,7 @@ def main():
         ax.plot(tip[:, 0], tip[:, 1], label=k)
         moving = np.gradient(tip[:, 1], tip[:, 0]) if len(tip) > 2 else np.zeros(len(tip))
         ax_v.plot(tip[:, 0], moving, label=k)
-    ax.set(xlabel="time (s)", ylabel="tip position x - W/2 (m)",
+    ax.set(xlabel="time (s)", ylabel="tip: distance from the spot (m)",
            title=f"gdot_pl > {g:g}/s on y = 0")
     ax_v.set(xlabel="time (s)", ylabel="tip speed (m/s)")
     ax.legend()

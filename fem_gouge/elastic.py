@@ -15,9 +15,10 @@ interior w rows algebraic and the boundary ones driven.
 
 Outputs: the band's series columns (stress = the domain mean of tau_y, which equilibrium makes
 the mean traction on y = +-L; the point values along the mid-line x = W/2 from nodal fields)
-plus elastic_energy (int |tau|^2/(2G) dA / |Omega|) and boundary_work (int stress gdot dt, the
-work of the boundary tractions per unit volume): elastic_energy - its initial value +
-plastic_work = boundary_work up to the time-integration error.  The nodal fields gdot_pl, |tau|
+plus elastic_energy (int |tau|^2/(2G) dA / |Omega|), boundary_work (int stress gdot dt, the
+work of the boundary tractions per unit volume; elastic_energy - its initial value +
+plastic_work = boundary_work up to the time-integration error) and tip (MidPlane.tip: how far
+the band reaches along y = 0 from the perturbation's centre x_c).  The nodal fields gdot_pl, |tau|
 and tau are the vertex-rule averages of their cell values around each node (at a node where
 every cell has the same tau, exactly the law there).
 """
@@ -35,8 +36,9 @@ from .energy import BAND_INTEGRATED, DIFFUSION, EnergyBudget, diffusion_rate, lo
 from .forms import ElasticForms
 from .params import ParameterError
 from .solver import BorderedSolver
+from .widths import level_set_reach
 
-SERIES_COLUMNS = BAND_COLUMNS + ("elastic_energy", "boundary_work")
+SERIES_COLUMNS = BAND_COLUMNS + ("elastic_energy", "boundary_work", "tip")
 OUTPUT_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda", "tau_norm", "tau")
 PROFILE_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda", "tau_norm")
 
@@ -61,7 +63,8 @@ class ElasticLayerProblem(problem.MeshOutputs):
         bounds = np.cumsum([0] + [len(o) for o in owned])
         self.blocks = dict(zip(fm.components, (slice(b0, b1) for b0, b1 in
                                                zip(bounds[:-1], bounds[1:]))))
-        self.outputs = ElasticOutputs(fm, self.L)
+        x0, x1 = layer_mod.x_extent(self.mesh)
+        self.outputs = ElasticOutputs(fm, self.L, x0 + layer_mod.center(scn.initial, x1 - x0))
         self.rejections = {}
         self.t = 0.0
         self._trial = False
@@ -209,7 +212,7 @@ class ElasticOutputs:
     """Series, nodal output fields and profiles of an ElasticForms state (the forms' u, u_n and
     dt hold the accepted state, the base of its step and its h when add() is called)."""
 
-    def __init__(self, forms: ElasticForms, L: float):
+    def __init__(self, forms: ElasticForms, L: float, x_c: float):
         self.forms, self.P, self.L, self.comm = forms, forms.P, L, forms.comm
         P, fm = self.P, forms
         Q = fm.Q
@@ -244,6 +247,7 @@ class ElasticOutputs:
             mean_gdot_pl=fm.gdot_pl * dx_v,
             **{k: r * dx_v for k, r in rates.items()}).items()}
         self._line = MidLine(fm.mesh)
+        self._mid_plane = MidPlane(Q, x_c)
         self.energy = EnergyBudget(BAND_INTEGRATED)
         self._boundary = EnergyBudget()      # its plastic_work total: int stress gdot dt
         self._rows, self._row = [], None
@@ -284,7 +288,8 @@ class ElasticOutputs:
         row = {"stress": ints["stress"], "mean_gdot_pl": ints["mean_gdot_pl"],
                **{k: float(v[0]) for k, v in cols.items()}, **self.energy.as_dict(),
                "elastic_energy": ints["elastic_energy"],
-               "boundary_work": self._boundary.totals["plastic_work"]}
+               "boundary_work": self._boundary.totals["plastic_work"],
+               "tip": self._mid_plane.tip(self._values["gdot_pl"], self.forms.gdot)}
         return {c: float(row[c]) for c in SERIES_COLUMNS}
 
     def reset(self):
@@ -315,3 +320,25 @@ class ElasticOutputs:
     def profile(self) -> dict:
         """y and PROFILE_FIELDS along the mid-line x = W/2 (every rank)."""
         return self._line.sample({n: self.fields[n] for n in PROFILE_FIELDS})
+
+
+class MidPlane:
+    """The P1 nodes of the mid-plane y = 0 in the order of x, on every rank (collective)."""
+
+    def __init__(self, Q, x_c: float):
+        self.comm, self.x_c = compat.mesh_comm(Q.mesh), float(x_c)
+        n = compat.owned_nodes(Q)
+        xy = compat.dof_coordinates(Q)[:n]
+        scale = self.comm.allreduce(float(np.abs(xy).max(initial=0.0)), op=MPI.MAX)
+        self._mine = np.flatnonzero(np.abs(xy[:, 1]) <= 1e-12 * max(scale, 1.0))
+        x = np.concatenate(self.comm.allgather(xy[self._mine, 0]))
+        self._order = np.argsort(x, kind="stable")
+        self.x = x[self._order]
+
+    def tip(self, values: np.ndarray, gdot: float) -> float:
+        """How far the band reaches along y = 0 from x_c: the farthest x - x_c (x >= x_c) where
+        the nodal gdot_pl (values: the local array of its P1 function) exceeds the imposed rate
+        gdot, linear between nodes (fem_gouge.widths.level_set_reach); 0 while no node flows
+        that fast."""
+        g = np.concatenate(self.comm.allgather(values[self._mine]))[self._order]
+        return level_set_reach(self.x, g, gdot, self.x_c)

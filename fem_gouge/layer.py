@@ -10,16 +10,18 @@ Initial compactivity (eq:x_init extruded along x, its sech term modulated):
     chi(x, y, 0) = chibar + chip sech(k y / L) (1 + amplitude p(x - x_0))
 
     perturbation 'none'    p = 0
-                 'cosine'  p = cos(k_x (x - x_0 - W/2))   (k_x: option wavenumber; a crest on
-                           the mid-line x = W/2, where the series and profiles are taken)
+                 'cosine'  p = cos(k_x (x - x_0 - x_c))   (k_x: option wavenumber; x_c: option
+                           center, by default W/2: a crest on the mid-line x = W/2, where
+                           the series and profiles are taken)
                  'random'  p = sum_m sqrt(S_m) (alpha_m cos(q_m x) + beta_m sin(q_m x)) / norm,
                            q_m = pi m / W, m = 1..M, S_m = exp(-q_m^2 ell^2 / 4), alpha_m, beta_m
                            standard normal from numpy's default_rng(seed), norm^2 = sum S_m:
                            a smooth stationary field of unit variance and covariance
                            ~ exp(-dx^2 / ell^2) (ell: option correlation_length); a function of
                            the coordinate only, so identical on any number of ranks.
-                 'gaussian' p = exp(-(x - x_0 - W/2)^2 / ell^2): one weak spot on the mid-line
-                           (ell: option correlation_length, here the spot's half-width)
+                 'gaussian' p = exp(-(x - x_0 - x_c)^2 / ell^2): one weak spot at x_c (by
+                           default W/2, on the mid-line; ell: option correlation_length, here
+                           the spot's half-width)
 """
 from __future__ import annotations
 
@@ -64,14 +66,21 @@ def random_field(x, W: float, correlation_length: float, seed: int) -> np.ndarra
     return p / math.sqrt(float(np.sum(amp ** 2)))
 
 
+def center(ini, W: float) -> float:
+    """x_c of the cosine crest or the gaussian spot, from the left edge: option center, W/2 when
+    it is not set."""
+    return 0.5 * W if math.isnan(ini.center) else float(ini.center)
+
+
 def perturbation(ini, x, W: float) -> np.ndarray:
     """p(x) of the scenario's [initial] table at x measured from the left edge."""
     if ini.perturbation == "cosine":
-        return np.cos(ini.wavenumber * (np.asarray(x, dtype=float) - 0.5 * W))
+        return np.cos(ini.wavenumber * (np.asarray(x, dtype=float) - center(ini, W)))
     if ini.perturbation == "random":
         return random_field(x, W, ini.correlation_length, ini.seed)
     if ini.perturbation == "gaussian":
-        return np.exp(-((np.asarray(x, dtype=float) - 0.5 * W) / ini.correlation_length) ** 2)
+        return np.exp(-((np.asarray(x, dtype=float) - center(ini, W))
+                        / ini.correlation_length) ** 2)
     return np.zeros(np.shape(x))
 
 

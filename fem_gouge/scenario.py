@@ -72,12 +72,16 @@ class InitialChi:
                                         "for k > 710")
     perturbation: str = option("none", "-", "-", "eq:x_init", "2-D layer: the sech term times "
                            "1 + amplitude p(x), p a 'cosine' mode, a 'random' field (unit "
-                           "variance) or a 'gaussian' spot exp(-(x - W/2)^2/ell^2)",
+                           "variance) or a 'gaussian' spot exp(-(x - x_c)^2/ell^2)",
                            check="choice", choices=("none", "cosine", "random", "gaussian"))
     amplitude: float = option(0.0, "epsilon", "1", "eq:x_init", "relative amplitude of p(x) (refused "
                           "where 1 + amplitude p(x) < 0 on the mesh)", check="nonnegative")
     wavenumber: float = option(6.283185307179586, "k_x", "rad/m", "-",
-                           "cosine perturbation: p(x) = cos(k_x (x - W/2))")
+                           "cosine perturbation: p(x) = cos(k_x (x - x_c))")
+    center: float = option(math.nan, "x_c", "m", "-", "cosine and gaussian perturbations: x of "
+                       "the crest or spot, from the left end (nan: not set, the middle W/2; 0 "
+                       "puts a spot on a traction-free end, the mirror image of a layer twice "
+                       "as long with the spot in its middle)", check="vft", bounds="[0, 1e4]")
     seed: int = option(0, "-", "-", "-", "random perturbation: seed of its Fourier coefficients",
                    bounds=f"[0, {2**63 - 1}]", why="a seed is a 64-bit integer (TOML's range)")
     correlation_length: float = option(0.1, "ell", "m", "-", "random perturbation: correlation "
@@ -261,6 +265,9 @@ class Scenario:
                 f"= {MAX_CORRELATION * self.mesh.W:g} m: the spectrum of the random p(x) "
                 "underflows (every mode's amplitude exp(-(pi m ell / W)^2 / 8) is 0); over the "
                 "layer such a field is a smooth tilt, not a random one")
+        if self.dim == 2 and not math.isnan(ini.center) and ini.center > self.mesh.W:
+            raise ParameterError(f"center = {ini.center:g} m lies beyond the layer's end W = "
+                                 f"{self.mesh.W:g} m")
         if self.kind == "elastic-layer" and self.output.checkpoint_every:
             raise ParameterError(f"checkpoint_every = {self.output.checkpoint_every}: kind "
                                  "'elastic-layer' has no checkpoints yet; set it to 0")

@@ -24,3 +24,22 @@ def level_set_width(y: np.ndarray, f: np.ndarray, level, above: bool = True):
     fraction = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
     width = fraction @ np.diff(y)
     return float(width) if f.ndim == 1 else width
+
+
+def level_set_reach(x: np.ndarray, f: np.ndarray, level: float, start: float) -> float:
+    """How far {x >= start : f(x) > level} reaches beyond start (level > 0, f >= 0 at the sorted
+    nodes x): the largest such x minus start, the last crossing found between its two nodes by
+    interpolating log f linearly (f linearly where the node beyond has f = 0): a front across
+    which f drops by decades within a cell then moves smoothly rather than node by node; 0 if
+    the set is empty."""
+    x, f = np.asarray(x, dtype=float), np.asarray(f, dtype=float)
+    above = np.flatnonzero((f > level) & (x >= start))
+    if above.size == 0:
+        return 0.0
+    i = int(above[-1])
+    if i == len(x) - 1:
+        return float(x[i] - start)
+    f0, f1 = f[i], f[i + 1]
+    fraction = (np.log(f0 / level) / np.log(f0 / f1) if f1 > 0.0
+                else (f0 - level) / (f0 - f1))
+    return float(x[i] + (x[i + 1] - x[i]) * fraction - start)

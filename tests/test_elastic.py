@@ -18,6 +18,7 @@ from fem_gouge.forms import ElasticForms
 from fem_gouge.params import Params
 from fem_gouge.runner import simulate
 from fem_gouge.solver import BorderedSolver, NewtonOptions
+from fem_gouge.widths import level_set_reach
 
 END = 0.17      # just past the stress peak: the band has formed
 # fixed steps, Newton to 1e-10: adaptive runs take the same steps only while every
@@ -152,6 +153,22 @@ def test_manufactured_elastic_part_converges():
     print("errors (w, tau)", errs, "orders", orders)
     assert np.all(orders[:, 0] > 1.8), orders        # w: L2, second order
     assert np.all(orders[:, 1] > 0.9), orders        # tau = G (grad w - gamma): first order
+
+
+def test_level_set_reach_finds_an_exponential_front_between_nodes():
+    """The tip column's measure: a front f = level exp(-(x - x_f)/lam) is found at x_f wherever
+    it lies between the nodes (log f is linear); f = 0 beyond: linear; nothing above the level:
+    0; above it up to the last node: that node; nodes before start do not count."""
+    x = np.linspace(0.0, 1.0, 11)
+    for x_f in (0.23, 0.5, 0.871):
+        f = 0.1 * np.exp(-(x - x_f) / 0.01)
+        assert abs(level_set_reach(x, f, 0.1, 0.0) - x_f) < 1e-12
+        assert abs(level_set_reach(x, f, 0.1, 0.2) - (x_f - 0.2)) < 1e-12
+    f = np.where(x < 0.45, 1.0, 0.0)          # 1 at 0.4, 0 at 0.5: linear, half-way for 0.5
+    assert abs(level_set_reach(x, f, 0.5, 0.0) - 0.45) < 1e-12
+    assert level_set_reach(x, np.zeros_like(x), 0.1, 0.0) == 0.0
+    assert level_set_reach(x, np.ones_like(x), 0.1, 0.3) == 0.7
+    assert level_set_reach(x, np.where(x < 0.25, 1.0, 0.0), 0.1, 0.3) == 0.0
 
 
 def test_energy_budget_closes():

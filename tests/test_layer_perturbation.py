@@ -38,6 +38,19 @@ def test_cosine_modulates_the_sech_term():
     np.testing.assert_allclose(chi, expect, rtol=1e-14)
 
 
+def test_center_moves_the_gaussian_spot_and_must_lie_on_the_layer():
+    x = np.linspace(0.0, 4.0, 81)
+    spot = scenario.load("layer-2d").with_options(perturbation="gaussian", amplitude=1.0,
+                                                  correlation_length=0.25)
+    np.testing.assert_allclose(layer.perturbation(spot.initial, x, 4.0),
+                               np.exp(-((x - 2.0) / 0.25) ** 2), rtol=1e-14)   # W/2
+    at_end = spot.with_options(center=0.0).initial
+    np.testing.assert_allclose(layer.perturbation(at_end, x, 4.0),
+                               np.exp(-(x / 0.25) ** 2), rtol=1e-14)
+    with pytest.raises(ParameterError, match="center = 9 m lies beyond the layer's end"):
+        scenario.load("elastic-weak-spot").with_options(W=4.0, center=9.0)
+
+
 def test_bad_perturbations_are_clear_errors():
     mesh = layer_mesh(MPI.COMM_WORLD, W=0.5, h_min=0.05, h_max=0.1, nx=4)
     ini = scenario.load("layer-2d").initial
