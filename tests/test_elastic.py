@@ -12,7 +12,7 @@ from mpi4py import MPI
 from fem_gouge import compat, scenario
 from fem_gouge.band import BandProblem
 from fem_gouge.band_outputs import SERIES_COLUMNS
-from fem_gouge.elastic import ElasticLayerProblem
+from fem_gouge.elastic import ElasticLayerProblem, MidPlane
 from fem_gouge.energy import DIFFUSION, RESIDUAL
 from fem_gouge.forms import ElasticForms
 from fem_gouge.params import Params
@@ -169,6 +169,29 @@ def test_level_set_reach_finds_an_exponential_front_between_nodes():
     assert level_set_reach(x, np.zeros_like(x), 0.1, 0.0) == 0.0
     assert level_set_reach(x, np.ones_like(x), 0.1, 0.3) == 0.7
     assert level_set_reach(x, np.where(x < 0.25, 1.0, 0.0), 0.1, 0.3) == 0.0
+
+
+def test_a_band_runs_from_the_weak_spot_in_the_elastic_layer_only():
+    """Scene (a) on a small mesh (the mirror half W = 1 of a 2 m periodic layer, the spot at
+    x = 0): on the elastic layer the band reaches the far end, the tip passing every distance in
+    turn; on the thin layer with the same initial state the flowing zone stays near the spot
+    (the same measure, MidPlane.tip, from the fields at every step)."""
+    scn = scenario.load("elastic-weak-spot").with_options(W=1.0, h_min=0.1, h_max=0.4,
+                                                          end_strain=0.18, output_every=0)
+    g = scn.loading.gdot
+    s, _ = simulate(scn, ElasticLayerProblem(scn))
+    assert s["tip"][0] == 0.0 and s["tip"].max() == 1.0
+    reach = np.maximum.accumulate(s["tip"])
+    first = [s["time"][np.argmax(reach >= d)] for d in (0.1, 0.3, 0.6, 1.0)]
+    assert np.all(np.diff(first) > 0), first
+    thin = dataclasses.replace(scn, kind="layer")
+    prob = BandProblem(thin)
+    mid = MidPlane(prob.output_fields()["gdot_pl"].function_space, 0.0)
+    tips = []
+    simulate(thin, prob, needs_state=lambda info: True, on_step=lambda p, row, info: tips.append(
+        mid.tip(compat.values(p.output_fields()["gdot_pl"]), g)))
+    print("thin layer: farthest reach", max(tips), "m; elastic: the end by", first[-1], "s")
+    assert 0.0 < max(tips) < 0.5
 
 
 def test_energy_budget_closes():
