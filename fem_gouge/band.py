@@ -180,9 +180,10 @@ class BandProblem(problem.MeshOutputs):
         node = compat.p1_original_node_indices(self.forms.V)
         owned = node[:self.n_f // self.bs]
         keys = (owned[:, None] * self.bs + np.arange(self.bs)).ravel()
+        jacobian = self.solver.jacobian_state(keys, self.solver.N_f)
         keys = np.append(keys, np.full(int(self.owns_s), self.solver.N_f))
         return {"state": Distributed(keys, self.state()), "t": self.t,
-                **self.outputs.checkpoint_state(node), **self.solver.jacobian_state(node)}
+                **self.outputs.checkpoint_state(node), **jacobian}
 
     def restore_state(self, data: dict):
         """Continue from checkpoint_state() of a run on the same mesh, its Distributed entries

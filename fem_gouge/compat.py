@@ -395,6 +395,36 @@ def cell_geometry_nodes(mesh) -> np.ndarray:
     return _cells_by_row(mesh.geometry.dofmap)
 
 
+def original_cell_indices(mesh) -> np.ndarray:
+    """For each local cell of mesh (owned, then ghosts), its index in the input mesh (the
+    cells as the gmsh model, or create_rectangle on rank 0, listed them): the same on any
+    number of ranks.  0.5.2 and 0.9 both have topology.original_cell_index (0.9: one array while
+    the topology has one cell type); where the Python Topology does not forward it, its C++
+    object has it."""
+    topology = mesh.topology
+    index = getattr(topology, "original_cell_index", None)
+    if index is None:
+        index = _cpp_object(topology).original_cell_index
+    index = np.asarray(index, dtype=np.int64)
+    im = topology.index_map(topology.dim)
+    if index.shape != (im.size_local + im.num_ghosts,):
+        raise RuntimeError(f"original_cell_index has {index.shape} entries for "
+                           f"{im.size_local + im.num_ghosts} local cells")
+    return index
+
+
+def dg0_original_cell_indices(V) -> np.ndarray:
+    """For each local block of the DG0 space V (owned, then ghosts; one block per cell), the
+    input index of its cell (original_cell_indices)."""
+    blocks = cell_dofs_array(V)
+    cells = original_cell_indices(V.mesh)
+    if blocks.shape != cells.shape:
+        raise RuntimeError(f"{blocks.size} DG0 blocks for {cells.size} cells: not a DG0 space")
+    out = np.empty_like(cells)
+    out[blocks] = cells
+    return out
+
+
 def p1_original_node_indices(V) -> np.ndarray:
     """For each local node (block) of the P1 space V (owned, then ghosts), the input index of
     its mesh node (geometry_original_indices): P1 dofs and the nodes of an affine mesh sit at

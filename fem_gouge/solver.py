@@ -387,29 +387,31 @@ class BorderedSolver:
             self._K_h = h
             self._set_matrix_values(self._vals)
 
-    def jacobian_state(self, input_nodes: np.ndarray) -> dict:
+    def jacobian_state(self, dof_keys: np.ndarray, n_keys: int) -> dict:
         """The kept Jacobian (checkpoint/restart: a resumed run continues with the same one):
-        K's CSR values keyed by (row, column) in the mesh's input numbering (node * bs +
-        component, s = N_f), key = row * (N_f + 1) + column, so that another partition can
-        find its entries (fem_gouge.checkpoint.Distributed; collective).  input_nodes: the
-        input index of each local node of forms.V (compat.p1_original_node_indices)."""
+        K's CSR values keyed by (row, column) in a partition-independent numbering of the
+        unknowns, key = row * (n_keys + 1) + column, so that another partition can find its
+        entries (fem_gouge.checkpoint.Distributed; collective).  dof_keys: the key in
+        [0, n_keys) of each owned field unknown (BandProblem: input node * bs + component;
+        ElasticLayerProblem: per dof, input node or cell and component); s has the key
+        n_keys."""
         from .checkpoint import Distributed
-        bs, N_f = self.bs, self.N_f
-        owned = input_nodes[:self.n_f // bs]
-        # input node of every dolfinx global node (the s row couples to all of them): the
-        # owned ranges of the ranks are consecutive in rank order
-        node_of = owned if self.size == 1 else np.concatenate(self.comm.allgather(owned))
+        N_f = self.N_f
+        # the key of every global field unknown: the owned ranges of the ranks are consecutive
+        # in rank order (the s row couples to all of them)
+        dof_keys = np.asarray(dof_keys, dtype=np.int64)
+        key_of = dof_keys if self.size == 1 else np.concatenate(self.comm.allgather(dof_keys))
 
         def key(g):
-            out = np.full(g.shape, N_f, dtype=np.int64)
+            out = np.full(g.shape, n_keys, dtype=np.int64)
             f = g < N_f
-            out[f] = node_of[g[f] // bs] * bs + g[f] % bs
+            out[f] = key_of[g[f]]
             return out
 
         ai = np.asarray(self._ai, dtype=np.int64)
         rows = np.arange(len(ai) - 1, dtype=np.int64)
         rows = np.where(rows < self.n_f, rows + self.f0, N_f)
-        pairs = key(np.repeat(rows, np.diff(ai))) * (N_f + 1) \
+        pairs = key(np.repeat(rows, np.diff(ai))) * (n_keys + 1) \
             + key(np.asarray(self._aj, dtype=np.int64))
         return {"jacobian_K": Distributed(pairs, self._K.copy()),
                 "jacobian_h": np.nan if self._K_h is None else self._K_h,
