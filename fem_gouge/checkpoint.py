@@ -10,8 +10,9 @@ A checkpoint is a folder DIR/checkpoint/ with
 Partition independence.  problem.checkpoint_state() returns plain values (the same on every
 rank: t, s, energies, ...) and `Distributed(keys, values)` entries: values along the last axis
 belong to the partition-independent integer keys (BandProblem: the mesh's input node index
-times the block size plus the component, the stress a key of its own; the kept Jacobian: a
-key per (row, column) pair).  save() gathers them to rank 0, which writes each entry sorted by
+times the block size plus the component, the stress a key of its own; ElasticLayerProblem: per
+dof, the input index of its node (P1 w, chi, a) or of its cell (DG0 gamma) and a component tag;
+the kept Jacobian: a key per (row, column) pair).  save() gathers them to rank 0, which writes each entry sorted by
 key (ghost copies dropped); restore() asks the freshly built problem for its own layout (its
 checkpoint_state() keys), picks the values of each rank's keys on rank 0 and scatters them, so
 restore_state() receives arrays in its local layout, as if the run had never stopped.  The
@@ -22,7 +23,7 @@ as it is.
 Files are written to temporary names and renamed: the data file has a new name per content, and
 meta.json, replaced last, names it, so the checkpoint on disk is always the old one or the new
 one, never half of each.  restore() verifies everything (json, format, checksums, the data
-file, options and mesh against the rebuilt problem, the layout) on rank 0 before loading
+file, kind, options and mesh against the rebuilt problem, the layout) on rank 0 before loading
 anything, and every rank raises the same ParameterError if anything is wrong.
 """
 from __future__ import annotations
@@ -305,6 +306,11 @@ def _peek_options(raw: bytes):
 
 
 def _check_problem(directory: Path, meta: dict, problem, options_sha, mesh_sha):
+    record = meta["scenario"]
+    kind = record.get("kind") if isinstance(record, dict) else None
+    if kind != problem.scn.kind:
+        raise ParameterError(f"checkpoint {directory} is of a run of kind {kind!r}, not of this "
+                             f"run's kind {problem.scn.kind!r}")
     if options_sha is not None and meta.get("options_sha256") != options_sha:
         raise ParameterError(f"checkpoint {directory} belongs to a run with other options than "
                              "this one (options hash differs)")

@@ -11,7 +11,9 @@ The state (what the stepper sees) is the owned dofs of each component, one after
 w, gamma (2 per cell), chi and, when it evolves, a.  w is algebraic (no error control: its
 error is that of gamma); the error blocks are gamma, chi and a.  The solver is the band's
 (fem_gouge.solver.BorderedSolver) without a global unknown: the forms' RowLayout marks the
-interior w rows algebraic and the boundary ones driven.
+interior w rows algebraic and the boundary ones driven.  A checkpoint keys each entry by the
+mesh's input index of its node (w, chi, a) or cell (gamma) and its component
+(checkpoint_state), so that a run resumes on any number of ranks.
 
 Outputs: the band's series columns (stress = the domain mean of tau_y, which equilibrium makes
 the mean traction on y = +-L; the point values along the mid-line x = W/2 from nodal fields)
@@ -33,12 +35,13 @@ from . import mesh as mesh_mod
 from .band_outputs import MidLine, SERIES_COLUMNS as BAND_COLUMNS, line_columns
 from .energy import BAND_INTEGRATED, DIFFUSION, EnergyBudget, diffusion_rate, local_rates
 from .forms import ElasticForms
-from .params import ParameterError
 from .solver import BorderedSolver
 
 SERIES_COLUMNS = BAND_COLUMNS + ("elastic_energy", "boundary_work")
 OUTPUT_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda", "tau_norm", "tau")
 PROFILE_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda", "tau_norm")
+KEY_TAGS = ("w", "gamma_x", "gamma_y", "chi", "a")   # the component part of a checkpoint key
+BOUNDARY = "boundary_"        # prefix of the boundary work's budget in a checkpoint
 
 
 class ElasticLayerProblem(problem.MeshOutputs):
@@ -189,12 +192,49 @@ class ElasticLayerProblem(problem.MeshOutputs):
 
     # outputs: problem.MeshOutputs, from self.outputs
 
+    # --- checkpoint/restart -------------------------------------------------------------------
+    def _input_keys(self) -> np.ndarray:
+        """The partition-independent key of each entry of state(): the mesh's input index of
+        its node (w, chi, a: P1) or of its cell (gamma: DG0) times len(KEY_TAGS), plus the tag
+        of its component (KEY_TAGS)."""
+        fm, parts = self.forms, []
+        for name in fm.components:
+            Vi = fm.sub[name][0]
+            n = len(self._state[self.blocks[name]])
+            if name == "gamma":
+                cells = compat.dg0_original_cell_indices(Vi)[:n // 2]
+                index = np.repeat(cells, 2)
+                tag = np.tile([KEY_TAGS.index("gamma_x"), KEY_TAGS.index("gamma_y")], n // 2)
+            else:
+                index = compat.p1_original_node_indices(Vi)[:n]
+                tag = KEY_TAGS.index(name)
+            parts.append(index * len(KEY_TAGS) + tag)
+        return np.concatenate(parts)
+
     def checkpoint_state(self) -> dict:
-        raise ParameterError("checkpoints of kind 'elastic-layer' are not implemented: set "
-                             "checkpoint_every = 0 and do not interrupt such a run")
+        """The accepted state on this rank keyed per dof in the mesh's input numbering
+        (_input_keys; fem_gouge.checkpoint.Distributed), so that a run on any number of ranks
+        can continue it: "state" in the layout of state() (the stepper's D has it), t, the
+        outputs' plastic strain, energy budget and boundary work, and the kept Jacobian
+        (BorderedSolver.jacobian_state, the same keys in the solver's order; collective)."""
+        from .checkpoint import Distributed
+        keys = self._input_keys()
+        dof_keys = np.empty_like(keys)
+        dof_keys[self._perm] = keys
+        n_keys = len(KEY_TAGS) * max(compat.global_nodes(self.forms.Q),
+                                     compat.num_cells_global(self.mesh))
+        return {"state": Distributed(keys, self.state()), "t": self.t,
+                **self.outputs.checkpoint_state(),
+                **self.solver.jacobian_state(dof_keys, n_keys)}
 
     def restore_state(self, data: dict):
-        self.checkpoint_state()
+        """Continue from checkpoint_state() of a run on the same mesh, its Distributed entries
+        given at this rank's keys (fem_gouge.checkpoint.restore maps them to this partition;
+        collective)."""
+        self._accept_state(np.asarray(data["state"], dtype=float))
+        self.t = float(data["t"])
+        self.solver.restore_jacobian_state(data)
+        self.outputs.restore_state(data)
 
     def stats(self) -> dict:
         sol = self.solver
@@ -291,8 +331,30 @@ class ElasticOutputs:
         """Start from the forms' state: no plastic strain, no energy, no rows (collective)."""
         self._values["plastic_strain"][:] = 0.0
         self.energy, self._boundary = EnergyBudget(BAND_INTEGRATED), EnergyBudget()
+        self._restart()
+
+    def _restart(self):
+        """The fields and the current row of the forms' state; no rows to take (collective)."""
         self._set_fields(None)
         self._rows, self._row = [], self._make_row(None)
+
+    def checkpoint_state(self) -> dict:
+        """The plastic strain keyed by input node (fem_gouge.checkpoint.Distributed), the
+        energy budget and that of the boundary work (its entries prefixed BOUNDARY)."""
+        from .checkpoint import Distributed
+        nodes = compat.p1_original_node_indices(self.forms.Q)
+        return {"plastic_strain": Distributed(nodes, self._values["plastic_strain"].copy()),
+                **self.energy.checkpoint_state(),
+                **{BOUNDARY + k: v for k, v in self._boundary.checkpoint_state().items()}}
+
+    def restore_state(self, data: dict):
+        """From checkpoint_state() (at this rank's keys), the forms holding the restored state
+        (collective)."""
+        self.energy.restore_state(data)
+        self._boundary.restore_state({k: data[BOUNDARY + k]
+                                      for k in self._boundary.checkpoint_state()})
+        self._values["plastic_strain"][:] = data["plastic_strain"]
+        self._restart()
 
     def add(self, dt: float):
         self._set_fields(dt)

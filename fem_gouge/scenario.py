@@ -261,9 +261,6 @@ class Scenario:
                 f"= {MAX_CORRELATION * self.mesh.W:g} m: the spectrum of the random p(x) "
                 "underflows (every mode's amplitude exp(-(pi m ell / W)^2 / 8) is 0); over the "
                 "layer such a field is a smooth tilt, not a random one")
-        if self.kind == "elastic-layer" and self.output.checkpoint_every:
-            raise ParameterError(f"checkpoint_every = {self.output.checkpoint_every}: kind "
-                                 "'elastic-layer' has no checkpoints yet; set it to 0")
         sol, g = self.solver, self.loading.gdot
         if not math.isfinite(self.loading.end_strain / g):
             raise ParameterError(f"gdot = {g!r}: the run time end_strain/gdot overflows")
