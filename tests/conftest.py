@@ -36,3 +36,23 @@ def mpirun_npz(n, tmp_path, script_text: str, name: str, *args):
     proc = mpirun(n, script, out, *args, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return np.load(out)
+
+
+def assert_same_run(a, b, rtol=1e-12):
+    """Run directories a and b hold the same run: series.csv (every column and row) and the
+    last step of fields.xdmf agree to rtol (tests/test_restart.py, test_elastic_restart.py)."""
+    import meshio
+    import numpy as np
+    from fem_gouge.output import read_series
+    sa, sb = read_series(a / "series.csv"), read_series(b / "series.csv")
+    assert list(sa) == list(sb) and len(sa["time"]) == len(sb["time"])
+    for c in sa:
+        np.testing.assert_allclose(sb[c], sa[c], rtol=rtol, atol=1e-300, err_msg=c)
+    ra, rb = (meshio.xdmf.TimeSeriesReader(str(d / "fields.xdmf")) for d in (a, b))
+    ra.read_points_cells(), rb.read_points_cells()
+    assert ra.num_steps == rb.num_steps
+    ta, da, _ = ra.read_data(ra.num_steps - 1)
+    tb, db, _ = rb.read_data(rb.num_steps - 1)
+    assert ta == pytest.approx(tb, rel=rtol)
+    for name in da:
+        np.testing.assert_allclose(db[name], da[name], rtol=rtol, atol=1e-300, err_msg=name)

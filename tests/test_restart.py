@@ -6,12 +6,11 @@ import subprocess
 import time
 
 import meshio
-import numpy as np
 import pytest
 
 from fem_gouge.output import read_series
 
-from conftest import FEM_GOUGE
+from conftest import FEM_GOUGE, assert_same_run
 
 CASE = ["disorder-limited", "--set", "end_strain=0.3", "--set", "h_min=0.01", "--set", "h_max=0.05",
         "--set", "output_every=20", "--set", "rtol=5e-5", "--quiet"]
@@ -45,21 +44,6 @@ def _rows(run_dir) -> int:
     return len(read_series(run_dir / "series.csv")["time"])
 
 
-def _assert_same_run(a, b):
-    sa, sb = read_series(a / "series.csv"), read_series(b / "series.csv")
-    assert list(sa) == list(sb) and len(sa["time"]) == len(sb["time"])
-    for c in sa:
-        np.testing.assert_allclose(sb[c], sa[c], rtol=1e-12, atol=1e-300, err_msg=c)
-    ra, rb = (meshio.xdmf.TimeSeriesReader(str(d / "fields.xdmf")) for d in (a, b))
-    ra.read_points_cells(), rb.read_points_cells()
-    assert ra.num_steps == rb.num_steps
-    ta, da, _ = ra.read_data(ra.num_steps - 1)
-    tb, db, _ = rb.read_data(rb.num_steps - 1)
-    assert ta == pytest.approx(tb, rel=1e-12)
-    for name in da:
-        np.testing.assert_allclose(db[name], da[name], rtol=1e-12, atol=1e-300, err_msg=name)
-
-
 def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, uninterrupted):
     third = _rows(uninterrupted) // 3
     proc = _start(tmp_path, "run")
@@ -81,7 +65,7 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, uninterru
     assert r.returncode == 0, r.stderr
     assert json.loads((out / "summary.json").read_text())["status"] == "complete"
     assert not (out / "checkpoint").exists()
-    _assert_same_run(uninterrupted, out)
+    assert_same_run(uninterrupted, out)
 
 
 def test_killed_run_resumes_from_its_last_periodic_checkpoint(tmp_path, uninterrupted):
@@ -97,7 +81,7 @@ def test_killed_run_resumes_from_its_last_periodic_checkpoint(tmp_path, uninterr
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert not stage.exists()
-    _assert_same_run(uninterrupted, tmp_path / "run")
+    assert_same_run(uninterrupted, tmp_path / "run")
 
 
 def test_resume_without_checkpoint_is_a_clear_error(cli, tmp_path, uninterrupted):
@@ -134,7 +118,7 @@ def test_interrupted_transient_run_resumes_to_the_uninterrupted_result(tmp_path)
     r = subprocess.run([str(FEM_GOUGE), "resume", "run", "--quiet"], cwd=tmp_path,
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    _assert_same_run(full, tmp_path / "run")
+    assert_same_run(full, tmp_path / "run")
     with meshio.xdmf.TimeSeriesReader(str(tmp_path / "run" / "fields.xdmf")) as reader:
         reader.read_points_cells()
         assert {"Lambda", "m"} <= set(reader.read_data(reader.num_steps - 1)[1])
