@@ -221,8 +221,7 @@ class ElasticLayerProblem(problem.MeshOutputs):
         keys = self._input_keys()
         dof_keys = np.empty_like(keys)
         dof_keys[self._perm] = keys
-        n_keys = len(KEY_TAGS) * max(compat.global_nodes(self.forms.Q),
-                                     compat.num_cells_global(self.mesh))
+        n_keys = self.comm.allreduce(int(keys.max(initial=-1)), op=MPI.MAX) + 1
         return {"state": Distributed(keys, self.state()), "t": self.t,
                 **self.outputs.checkpoint_state(),
                 **self.solver.jacobian_state(dof_keys, n_keys)}
