@@ -134,6 +134,10 @@ def _assert_resumed_across_partitions(fixed, out):
                                     "plastic_work", "elastic_energy", "boundary_work")) <= 1e-8
     for n in (1, 2):
         d = _diffs(fixed[n], out)
+        worst = max(d, key=d.get)
+        print(f"resumed vs {n} rank(s): largest difference {d[worst]:.3g} ({worst}; 1 vs 2 "
+              f"ranks: {between[worst]:.3g}), stress {d['stress']:.3g}, boundary_work "
+              f"{d['boundary_work']:.3g}")
         beyond = {c: (v, between[c]) for c, v in d.items() if v > 2 * between[c] + 1e-8}
         assert not beyond, f"(resumed vs {n} rank(s), 1 vs 2 ranks) differences: {beyond}"
 
