@@ -12,13 +12,13 @@ rank: t, s, energies, ...) and `Distributed(keys, values)` entries: values along
 belong to the partition-independent integer keys (BandProblem: the mesh's input node index
 times the block size plus the component, the stress a key of its own; ElasticLayerProblem: per
 dof, the input index of its node (P1 w, chi, a) or of its cell (DG0 gamma) and a component tag;
-the kept Jacobian: a key per (row, column) pair).  save() gathers them to rank 0, which writes each entry sorted by
-key (ghost copies dropped); restore() asks the freshly built problem for its own layout (its
-checkpoint_state() keys), picks the values of each rank's keys on rank 0 and scatters them, so
-restore_state() receives arrays in its local layout, as if the run had never stopped.  The
-stepper's difference array D is laid out as problem.state(), whose keys are those of the
-problem's "state" entry.  A serial problem without Distributed entries (PointProblem) is stored
-as it is.
+the kept Jacobian: a key per (row, column) pair).  save() gathers them to rank 0, which writes
+each entry sorted by key (ghost copies dropped); restore() asks the freshly built problem for
+its own layout (its checkpoint_state() keys), picks the values of each rank's keys on rank 0
+and scatters them, so restore_state() receives arrays in its local layout, as if the run had
+never stopped.  The stepper's difference array D is laid out as problem.state(), whose keys
+are those of the problem's "state" entry.  A serial problem without Distributed entries
+(PointProblem) is stored as it is.
 
 Files are written to temporary names and renamed: the data file has a new name per content, and
 meta.json, replaced last, names it, so the checkpoint on disk is always the old one or the new
