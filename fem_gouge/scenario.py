@@ -268,9 +268,6 @@ class Scenario:
         if self.dim == 2 and not math.isnan(ini.center) and ini.center > self.mesh.W:
             raise ParameterError(f"center = {ini.center:g} m lies beyond the layer's end W = "
                                  f"{self.mesh.W:g} m")
-        if self.kind == "elastic-layer" and self.output.checkpoint_every:
-            raise ParameterError(f"checkpoint_every = {self.output.checkpoint_every}: kind "
-                                 "'elastic-layer' has no checkpoints yet; set it to 0")
         sol, g = self.solver, self.loading.gdot
         if not math.isfinite(self.loading.end_strain / g):
             raise ParameterError(f"gdot = {g!r}: the run time end_strain/gdot overflows")
