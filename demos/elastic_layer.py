@@ -25,25 +25,20 @@ import numpy as np
 from mpi4py import MPI
 
 import fem_gouge
-from fem_gouge import render
+from fem_gouge import observables, render
 
 FIELDS = ("a", "tau_norm", "gdot_pl")
 
 
 def tip_positions(xdmf, W: float, threshold: float) -> np.ndarray:
-    """(time, tip) of every stored step: the largest x on y = 0 with gdot_pl > threshold,
-    minus W/2 (0 if none)."""
-    import meshio
+    """(time, tip) of every stored step: the largest x on y = 0 with gdot_pl > threshold (the
+    end of the last of observables.flowing_zones), minus W/2 (0 if none)."""
+    points, _, steps = render.read_fields(xdmf, ("gdot_pl",))
+    on = observables.midplane(points)
     out = []
-    with meshio.xdmf.TimeSeriesReader(str(xdmf)) as reader:
-        points, _ = reader.read_points_cells()
-        on = np.abs(points[:, 1]) < 1e-9 * W
-        x = points[on, 0]
-        for k in range(reader.num_steps):
-            t, data, _ = reader.read_data(k)
-            g = np.asarray(data["gdot_pl"]).reshape(len(points), -1)[on, 0]
-            flowing = x[g > threshold]
-            out.append((t, flowing.max() - 0.5 * W if flowing.size else 0.0))
+    for t, fields in steps:
+        zones = observables.flowing_zones(points[on, 0], fields["gdot_pl"][on], threshold)
+        out.append((t, zones[-1, 1] - 0.5 * W if len(zones) else 0.0))
     return np.array(out)
 
 

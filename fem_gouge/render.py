@@ -5,6 +5,9 @@ strains, one PNG per strain with a panel per field.
     paths = render_strains("out/layer-2d/fields.xdmf", strains=(0.16, 0.3), gdot=0.1,
                            out_dir="out/layer-2d")      # -> layer_strain_0.16.png, ...
 
+read_fields(xdmf, names) reads the nodal fields of every stored step back (for observables:
+fem_gouge.observables).
+
 gdot_pl spans many decades (exp(-1/chi), eq:chidot2), so it is drawn as log10; a in um.
 
 The rendering runs in a child Python process that imports only meshio, numpy and pyvista: the
@@ -31,10 +34,22 @@ LABELS = {"a": "a (um)", "gdot_pl": "log10 gdot_pl (1/s)", "chi": "chi",
 
 def read_times(xdmf) -> np.ndarray:
     """The times of the steps stored in an XDMF time series."""
+    return np.array([t for t, _ in read_fields(xdmf, ())[2]])
+
+
+def read_fields(xdmf, names) -> tuple:
+    """(points, cells, steps) of an XDMF time series: meshio's points and cell blocks, and per
+    stored step (time, {name: nodal values}) of the fields `names` (a vector field's first
+    component, as drawn)."""
     import meshio
     with meshio.xdmf.TimeSeriesReader(str(xdmf)) as reader:
-        reader.read_points_cells()
-        return np.array([reader.read_data(k)[0] for k in range(reader.num_steps)])
+        points, cells = reader.read_points_cells()
+        steps = []
+        for k in range(reader.num_steps):
+            t, data, _ = reader.read_data(k)
+            steps.append((t, {name: np.asarray(data[name]).reshape(len(points), -1)[:, 0]
+                              for name in names}))
+    return points, cells, steps
 
 
 def render_strains(xdmf, strains, gdot: float, out_dir, fields=FIELDS,
