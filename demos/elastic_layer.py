@@ -28,6 +28,7 @@ import fem_gouge
 from fem_gouge import observables, render
 
 FIELDS = ("a", "tau_norm", "gdot_pl")
+COARSE = dict(h_min=0.05, h_max=0.2)        # --coarse (also demos/elastic_random.py)
 
 
 def tip_positions(xdmf, W: float, threshold: float) -> np.ndarray:
@@ -52,7 +53,7 @@ def main():
     rank0 = MPI.COMM_WORLD.rank == 0
     scn = fem_gouge.load("elastic-weak-spot")
     if args.coarse:
-        scn = scn.with_options(h_min=0.05, h_max=0.2)
+        scn = scn.with_options(**COARSE)
     if args.W:
         scn = scn.with_options(W=args.W)
     thin = dataclasses.replace(scn, name="elastic-weak-spot-thin", kind="layer")
