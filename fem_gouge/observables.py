@@ -1,5 +1,6 @@
 """Scalar observables of a band run, from its series (what `fem-gouge sensitivity` and a
-calibration compare): OBSERVABLES names them, compute() evaluates them.
+calibration compare): OBSERVABLES names them, compute() evaluates them; and the observables of
+a 2-D layer's nodal fields (bands on the mid-plane, area shares; at the end).
 
     peak_stress          max s(t)                                          Pa
     peak_strain          the strain gdot t at that maximum                  1
