@@ -27,31 +27,26 @@ import numpy as np
 from mpi4py import MPI
 
 import fem_gouge
-from fem_gouge import layer, render
+from fem_gouge import layer, observables, render
 from fem_gouge.widths import level_set_reach
 
 FIELDS = ("a", "tau_norm", "gdot_pl")
+COARSE = dict(h_min=0.1, h_max=0.4)         # --coarse: the mesh study's coarsest
 
 
 def tip_positions(xdmf, x_c: float, threshold: float) -> np.ndarray:
     """(time, tip) of every step stored in xdmf: level_set_reach of gdot_pl along y = 0 from
     x_c (what the elastic kind's series column tip measures at every step)."""
-    import meshio
-    out = []
-    with meshio.xdmf.TimeSeriesReader(str(xdmf)) as reader:
-        points, _ = reader.read_points_cells()
-        on = np.flatnonzero(np.abs(points[:, 1]) < 1e-9 * np.abs(points).max())
-        on = on[np.argsort(points[on, 0], kind="stable")]
-        for k in range(reader.num_steps):
-            t, data, _ = reader.read_data(k)
-            g = np.asarray(data["gdot_pl"]).reshape(len(points), -1)[on, 0]
-            out.append((t, level_set_reach(points[on, 0], g, threshold, x_c)))
-    return np.array(out)
+    points, _, steps = render.read_fields(xdmf, ("gdot_pl",))
+    on = np.flatnonzero(observables.midplane(points))
+    on = on[np.argsort(points[on, 0], kind="stable")]
+    return np.array([(t, level_set_reach(points[on, 0], fields["gdot_pl"][on], threshold, x_c))
+                     for t, fields in steps])
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--coarse", action="store_true", help="h_min = 0.05, h_max = 0.2")
+    parser.add_argument("--coarse", action="store_true", help="h_min = 0.1, h_max = 0.4")
     parser.add_argument("--W", type=float, help="a shorter layer (m), e.g. 2 for a quick look")
     parser.add_argument("--out", default="results/demos/elastic_layer")
     args = parser.parse_args()
@@ -59,7 +54,7 @@ def main():
     rank0 = MPI.COMM_WORLD.rank == 0
     scn = fem_gouge.load("elastic-weak-spot")
     if args.coarse:
-        scn = scn.with_options(h_min=0.05, h_max=0.2)
+        scn = scn.with_options(**COARSE)
     if args.W:
         scn = scn.with_options(W=args.W)
     thin = dataclasses.replace(scn, name="elastic-weak-spot-thin", kind="layer")
