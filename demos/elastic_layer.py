@@ -16,7 +16,7 @@ with chi, a, gdot_pl, plastic_strain, Lambda, |tau| and the stress vector tau fo
     elastic/layer_strain_<e>.png   pyvista renders of a, |tau| and log10 gdot_pl
 
     mpirun -n 2 .venv/bin/python demos/elastic_layer.py            # the scenario's mesh
-    mpirun -n 2 .venv/bin/python demos/elastic_layer.py --coarse   # h_min 0.05, h_max 0.2
+    mpirun -n 2 .venv/bin/python demos/elastic_layer.py --coarse   # h_min 0.1, h_max 0.4
     .venv/bin/python demos/elastic_layer.py --coarse --W 1         # a short layer, ~1 min
 """
 import argparse
