@@ -161,7 +161,10 @@ def test_checkpoint_of_one_rank_resumes_on_two(tmp_path, fixed):
 def test_sigint_to_mpirun_stops_cleanly_and_resumes_on_one_rank(tmp_path, fixed):
     """Ctrl-C to `mpirun -n 2` (which sends SIGTERM to the ranks) while both ranks are at step
     16: the run ends within seconds, every rank having left by the runner's path (no
-    traceback), as an interrupted run with a checkpoint of 2 ranks, which resumes on 1."""
+    traceback), as an interrupted run with a checkpoint of 2 ranks, which resumes on 1.  (The
+    ranks' "resume with" line is not asserted: Open MPI 5's mpirun, Debian 13's, stops
+    forwarding the ranks' stderr once it is interrupted; test_hostile's mpi-sigint case does
+    the same.)"""
     gate = tmp_path / "gate"
     proc = subprocess.Popen(_command(2, "run", *FIXED, "--out", "run",
                                      fault=(-1, 16, f"pause:{gate}")),
@@ -182,7 +185,6 @@ def test_sigint_to_mpirun_stops_cleanly_and_resumes_on_one_rank(tmp_path, fixed)
             proc.wait()
     print(f"mpirun ended {time.monotonic() - t0:.1f} s after SIGINT (exit {proc.returncode})")
     assert proc.returncode != 0 and "Traceback" not in err, err
-    assert "resume with: fem-gouge resume run" in err
     out = tmp_path / "run"
     assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
     meta = json.loads((out / "checkpoint" / "meta.json").read_text())
