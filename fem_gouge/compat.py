@@ -243,9 +243,10 @@ def vertex_measure(mesh):
     return ufl.Measure("dx", domain=mesh, metadata=md)
 
 
-def gauss_measure(mesh, degree: int):
-    """dx with a fixed Gauss degree (so that UFL never estimates a huge one from exp())."""
-    return ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": int(degree)})
+def gauss_measure(mesh, degree: int, kind: str = "dx"):
+    """dx (kind 'dS': the interior facets) with a fixed Gauss degree (so that UFL never
+    estimates a huge one from exp())."""
+    return ufl.Measure(kind, domain=mesh, metadata={"quadrature_degree": int(degree)})
 
 
 def assemble_scalar_local(M) -> float:

@@ -286,7 +286,8 @@ class ElasticForms:
 
         R_w[v]     = int tau . grad v dx_e - int w_extra v dx_e              (interior rows)
         R_g[v]     = int [(gamma - gamma_n)/dt - gdot_pl tau/|tau|] . v dx_v
-        R_chi[v]   = as BandForms with s -> |tau|, plus its diffusion integral
+        R_chi[v]   = as BandForms with s -> |tau|, plus its diffusion integral and, on the
+                     interior facets, its jump term (gdot_pl of the DG0 tau jumps: docs/layer.md)
         R_a[v]     = as BandForms with s -> |tau|
 
     With P1 w on triangles grad w is constant per cell, so tau is a cell constant (on
@@ -357,9 +358,15 @@ class ElasticForms:
             elastic = elastic - w_extra * v_w
         F = lumped * self.dx_v + elastic * self.dx_e
         if P.D0 > 0:
+            # -(gdot_pl v / a^3) div(flux) integrated by parts cell by cell: gdot_pl of the
+            # DG0 stress jumps between cells, so the facets keep the jump of gdot_pl v / a^3
+            # against the mean flux (without it the term is inconsistent where tau varies)
             a3 = a * a * a
-            F = F + ufl.dot(laws.diffusivity_chi(P, a) * ufl.grad(a3 * chi),
-                            ufl.grad(g * v_chi / a3)) * self.dx_d
+            flux = laws.diffusivity_chi(P, a) * ufl.grad(a3 * chi)
+            weight = g * v_chi / a3
+            F = F + ufl.dot(flux, ufl.grad(weight)) * self.dx_d \
+                - ufl.dot(ufl.jump(weight, ufl.FacetNormal(mesh)), ufl.avg(flux)) \
+                * compat.gauss_measure(mesh, diffusion_degree, "dS")
         self.F = F
         self.J = ufl.derivative(F, self.u, ufl.TrialFunction(self.V))
 

@@ -18,11 +18,10 @@ in L2 on meshes of n x 2n squares (two triangles each), n = 8, 16, 32.
 
 Measured orders (2026-12-17, dolfinx 0.5.2): a uniform stress with diffusion: chi 1.86, 1.92
 and a 1.98, 1.99; a stress varying in x and y (tau_x != 0) without diffusion: chi 1.94,
-1.91, a 1.95, 1.92, tau 0.99, 1.00.  With both (D0 = 1e9) the chi error does not converge
-(0.052, 0.043, 0.043; xfail below):
-gdot_pl of the DG0 stress jumps between cells, and the weak diffusion term
-int D grad(a^3 chi) . grad(gdot_pl v / a^3) drops the jump terms that integrating the strong
-form by parts over a discontinuous gdot_pl leaves.
+1.91, a 1.95, 1.92, tau 0.99, 1.00; with both (D0 = 1e9): chi 1.96, 1.98, a 1.99, 2.00.
+The last case is the one that needs the facet term of the diffusion integral (gdot_pl of the
+DG0 stress jumps between cells; ElasticForms): without it the chi error stalls (0.052, 0.043,
+0.043).
 """
 import numpy as np
 import pytest
@@ -141,8 +140,6 @@ def test_varying_stress_source_converges_at_second_order():
     assert np.all(p[:, 2] > 0.9), p                 # tau: first order (DG0)
 
 
-@pytest.mark.xfail(strict=True, reason="the diffusion integral drops the jumps of gdot_pl "
-                   "between cells of a varying DG0 stress (module docstring)")
 def test_varying_stress_with_diffusion_converges():
     p, errs, (_, _, ratio) = orders(VARYING_DIFFUSION)
     print("errors (chi, a, tau)", errs, "orders", p, "diffusion/source", ratio)
