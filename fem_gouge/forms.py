@@ -101,6 +101,13 @@ class RowLayout:
                 read (u_i - base_i)/h = f_i(u), whose Jacobian is the identity in scaled units
     driven      indices of rows replaced by (u_i - base_i)/h = driven_rate_i (boundary data
                 given as a rate, so that every BDF integrates it exactly when it is constant)
+    elliptic    indices of the unknowns of an elliptic block (the elastic layer's w, its
+                equilibrium and driven rows): the split of the 'krylov' solver that gets AMG
+                (fem_gouge.solver.BorderedSolver.index_sets); None: no such block
+    flux_blocks (n, k) indices: the unknowns through which the elliptic rows see the others,
+                in blocks coupled only among themselves in their own rows' time and flow terms
+                (the elastic layer's gamma_pl of each cell); the Schur preconditioner on the
+                elliptic block inverts these diagonal blocks exactly (needed with elliptic)
     """
     scale: np.ndarray
     weight: np.ndarray
@@ -108,6 +115,8 @@ class RowLayout:
     algebraic: np.ndarray | None = None
     driven: np.ndarray | None = None
     driven_rate: np.ndarray | None = None
+    elliptic: np.ndarray | None = None
+    flux_blocks: np.ndarray | None = None
 
     @classmethod
     def blocked(cls, component_scales, lumped_mass: np.ndarray, component_positive=None):
@@ -389,7 +398,8 @@ class ElasticForms:
         """Scales: w by L s0/G (the displacement at the yield strain), gamma by s0/G, chi and a
         as the band; rows weighted by their lumped mass (the w rows by G times it: only a row
         scaling of the equilibrium); chi and a positive; the interior w rows algebraic, those at |y| = L
-        driven at the rate gdot y."""
+        driven at the rate gdot y; w the elliptic block, seeing the rest through gamma
+        (blocked per cell)."""
         P, sc = self.P, self.scales
         scale = np.empty(self.n_owned)
         weight = self.lumped_mass.copy()
@@ -406,4 +416,5 @@ class ElasticForms:
         edge = np.abs(np.abs(y) - self.L) <= 1e-9 * self.L
         return RowLayout(scale=scale, weight=weight, positive=np.sort(np.concatenate(positive)),
                          algebraic=w_dofs[~edge], driven=w_dofs[edge],
-                         driven_rate=self.gdot * y[edge])
+                         driven_rate=self.gdot * y[edge], elliptic=w_dofs,
+                         flux_blocks=g_dofs.reshape(-1, 2))

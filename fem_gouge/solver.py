@@ -31,6 +31,13 @@ Linear solvers (NewtonOptions.linear_solver, the scenario option of the same nam
   on 2 ranks than on 1 at 1e6 cells (benchmarks/scaling_2d.py, docs/layer.md): the choice for
   2-D layers and parallel runs.  The linear tolerance KRYLOV_RTOL keeps the Newton iterations
   those of the exact solve.
+  Forms without s but with an elliptic block (RowLayout.elliptic: the elastic layer's w) get
+  PCFIELDSPLIT Schur over (rest, w) instead: the rest (gamma_pl, chi, a: diagonal-dominated,
+  local but for the chi diffusion) by block Jacobi + ILU(0), the Schur complement on w by one
+  BoomerAMG V-cycle on S_p = A_ww - A_wr B^-1 A_rw, B the 2x2 gamma_pl blocks of each cell
+  (_EllipticSchur): the elastic operator softened by the plastic tangent.  ~7-9 Krylov
+  iterations per Newton iteration before the peak and once a band spans the layer, where
+  BoomerAMG on the whole mixed matrix needed hundreds or did not converge (docs/layer.md).
 
 Rows.  What the solver knows of the field rows comes from the forms' row_layout()
 (fem_gouge.forms.RowLayout): the scale of each unknown, the weight of each row, which unknowns
@@ -82,6 +89,10 @@ from .numerics import positive_fraction
 from .params import ParameterError
 
 KRYLOV_RTOL = 1e-9   # relative residual reduction of one Krylov solve
+ELASTIC_SPLIT = {"pc_type": "fieldsplit", "pc_fieldsplit_type": "schur",
+                 "pc_fieldsplit_schur_fact_type": "full",
+                 "fieldsplit_rest_ksp_type": "preonly", "fieldsplit_rest_pc_type": "bjacobi",
+                 "fieldsplit_w_ksp_type": "preonly"}
 _REASON = PETSc.SNES.ConvergedReason
 
 
@@ -143,6 +154,7 @@ class BorderedSolver:
         self.w = layout.weight                           # weight per owned field row
         self._positive = slice(0, self.n_f) if layout.positive is None else layout.positive
         self._driven, self._driven_rate = layout.driven, layout.driven_rate
+        self._elliptic, self._flux_blocks = layout.elliptic, layout.flux_blocks
 
         # dimensionless scaling
         sc = fm.scales
@@ -168,6 +180,7 @@ class BorderedSolver:
         self._convergence_test = None        # (test, max_it) last set on the SNES
         self._K = np.zeros_like(self._vals)  # the kept rate Jacobian K (CSR values of M)
         self._K_h, self._K_valid = None, False
+        self._schur = None                   # the elliptic block's Schur preconditioner
         self.snes = self._make_snes()
         self.total_its = 0
         self.total_linear = 0
@@ -378,6 +391,8 @@ class BorderedSolver:
         self.matrix_updates += 1
         self.M.setValuesCSR(self._ai, self._aj, vals)
         self.M.assemble()
+        if self._schur is not None:
+            self._schur.update(vals)
 
     def _matrix_for_kept_jacobian(self, h: float):
         """M <- T - h K (no assembly; T the identity on the time rows); a no-op when M already
@@ -462,10 +477,15 @@ class BorderedSolver:
             for key, value in self._krylov_options().items():
                 opts[prefix + key] = value
                 ours.append(prefix + key)
-            if self.has_s:
+            splits = self.index_sets()
+            if splits:
                 pc.setType("fieldsplit")
-                pc.setFieldSplitIS(*zip(("f", "s"), self.index_sets()))
+                pc.setFieldSplitIS(*splits.items())
+            if not self.has_s and splits:
+                self._schur = _EllipticSchur(self, splits["rest"], splits["w"])
         snes.setFromOptions()
+        if self._schur is not None:
+            pc.setFieldSplitSchurPreType(PETSc.PC.SchurPreType.USER, self._schur.S)
         if o.linear_solver == "krylov":
             weakref.finalize(self, _forget_options, ours)
         else:
@@ -475,21 +495,28 @@ class BorderedSolver:
         return snes
 
     def _krylov_options(self) -> dict:
-        """PETSc options (without prefix) of the 'krylov' linear solver: FGMRES, PCFIELDSPLIT
-        Schur over (fields 'f', stress 's') with BoomerAMG on the field block; without an s
-        unknown BoomerAMG on the whole matrix."""
+        """PETSc options (without prefix) of the 'krylov' linear solver (the splits of
+        index_sets): FGMRES, PCFIELDSPLIT Schur over (fields 'f', stress 's') with BoomerAMG on
+        the field block; over ('rest', elliptic block 'w'), PCFIELDSPLIT Schur (full
+        factorisation) with block Jacobi + ILU(0) on the rest and BoomerAMG on the Schur
+        complement's preconditioning matrix S_p of _EllipticSchur; without a split BoomerAMG on
+        the whole matrix."""
         amg = {"pc_type": "hypre", "pc_hypre_type": "boomeramg"}
         base = {"ksp_type": "fgmres", "ksp_gmres_restart": "100", "ksp_rtol": str(KRYLOV_RTOL),
                 "ksp_atol": str(1e-3 * self.options.atol), "ksp_max_it": "1000"}
-        if not self.has_s:
+        if self.has_s:
+            split = {"pc_type": "fieldsplit", "pc_fieldsplit_type": "schur",
+                     "pc_fieldsplit_schur_fact_type": "full",
+                     "pc_fieldsplit_schur_precondition": "selfp",
+                     "fieldsplit_f_ksp_type": "preonly",
+                     "fieldsplit_s_ksp_type": "gmres", "fieldsplit_s_ksp_max_it": "1",
+                     "fieldsplit_s_pc_type": "jacobi"}
+            split.update({"fieldsplit_f_" + k: v for k, v in amg.items()})
+            return {**base, **split}
+        if self._elliptic is None:
             return {**base, **amg}
-        split = {"pc_type": "fieldsplit", "pc_fieldsplit_type": "schur",
-                 "pc_fieldsplit_schur_fact_type": "full",
-                 "pc_fieldsplit_schur_precondition": "selfp",
-                 "fieldsplit_f_ksp_type": "preonly",
-                 "fieldsplit_s_ksp_type": "gmres", "fieldsplit_s_ksp_max_it": "1",
-                 "fieldsplit_s_pc_type": "jacobi"}
-        split.update({"fieldsplit_f_" + k: v for k, v in amg.items()})
+        split = dict(ELASTIC_SPLIT)
+        split.update({"fieldsplit_w_" + k: v for k, v in amg.items()})
         return {**base, **split}
 
     def _positivity_precheck(self, x, y):
@@ -558,12 +585,22 @@ class BorderedSolver:
             return _REASON.DIVERGED_MAX_IT
         return _REASON.ITERATING
 
-    def index_sets(self):
-        """(fields, s) PETSc index sets of the Newton vector: the PCFIELDSPLIT split of
-        'krylov'; the s set is empty without an s unknown (and on all but the last rank)."""
-        fields = PETSc.IS().createStride(self.n_f, first=self.f0, step=1, comm=self.comm)
-        s = PETSc.IS().createStride(self.n_s, first=self.N_f, step=1, comm=self.comm)
-        return fields, s
+    def index_sets(self) -> dict:
+        """The PCFIELDSPLIT splits of 'krylov' (name -> PETSc IS of the Newton vector, in split
+        order): with a global stress ('f': the fields, 's': s, empty on all but the last rank);
+        with an elliptic block ('rest': every other unknown, 'w': the block; the rest first, so
+        that the Schur complement is the one on w); otherwise none (empty dict)."""
+        if self.has_s:
+            return {"f": PETSc.IS().createStride(self.n_f, first=self.f0, step=1,
+                                                 comm=self.comm),
+                    "s": PETSc.IS().createStride(self.n_s, first=self.N_f, step=1,
+                                                 comm=self.comm)}
+        if self._elliptic is None:
+            return {}
+        w = np.zeros(self.n_f, dtype=bool)
+        w[self._elliptic] = True
+        return {name: PETSc.IS().createGeneral((np.flatnonzero(rows) + self.f0).astype(
+                    PETSc.IntType), comm=self.comm) for name, rows in (("rest", ~w), ("w", w))}
 
     # --- testing helpers -----------------------------------------------------------------------
     def evaluate(self, x_local: np.ndarray):
@@ -582,6 +619,82 @@ class BorderedSolver:
             rows.append(d)
         J = np.concatenate(self.comm.allgather(np.array(rows).reshape(-1, self.N)))
         return r, J
+
+
+class _EllipticSchur:
+    """The preconditioning matrix of the Schur complement on the elliptic block w of the
+    'krylov' split ('rest', 'w'):  S_p = A_ww - A_wr B^-1 A_rw,  B^-1 the inverse of the
+    diagonal blocks of A_rr over the layout's flux_blocks (the unknowns through which the w rows
+    see the rest: the elastic layer's gamma_pl per cell, tau = G (grad w - gamma_pl)), zero on
+    every other row of the rest (A_wr has no other columns).  So S_p is the elastic operator
+    softened by the plastic tangent of each cell at frozen chi and a, which BoomerAMG then
+    takes.  PETSc's own 'selfp' (B = the diagonal of A_rr) drops the coupling of the two
+    components of gamma_pl: in a band (weak-spot scene, W = 2 L, strain 0.19) it needed 19
+    Krylov iterations per Newton iteration instead of 7.8.  Recomputed from M's values at every
+    change of M (_set_matrix_values)."""
+
+    def __init__(self, solver, rest: PETSc.IS, w: PETSc.IS):
+        comm = solver.comm
+        self._rest, self._w = rest, w
+        rest_rows = rest.getIndices() - solver.f0          # local rows of M, ascending
+        n_rest = len(rest_rows)
+        r0 = (comm.exscan(n_rest) or 0) if comm.size > 1 else 0
+        blocks = np.asarray(solver._flux_blocks, dtype=np.int64)   # local rows of M
+        k = blocks.shape[1]
+        # the blocks' entries in M's CSR values: M's CSR keys (row * N + column) ascend
+        ai = np.asarray(solver._ai, dtype=np.int64)
+        keys = np.repeat(np.arange(len(ai) - 1, dtype=np.int64) + solver.f0, np.diff(ai)) \
+            * solver.N + np.asarray(solver._aj, dtype=np.int64)
+        rows = np.repeat(blocks + solver.f0, k, axis=1)               # (n, k*k): i-major
+        cols = np.tile(blocks + solver.f0, (1, k))
+        self._pos = np.searchsorted(keys, rows * solver.N + cols)
+        if not np.array_equal(keys[np.minimum(self._pos, len(keys) - 1)], rows * solver.N + cols):
+            raise RuntimeError("a flux block's entries are not in the Jacobian's sparsity")
+        self._k = k
+        # B^-1 in the rest split's numbering (rows of a block: k entries each, others none)
+        where = np.full(solver.n_f, -1, dtype=np.int64)
+        where[rest_rows] = np.arange(n_rest)
+        local = where[blocks]                                        # (n, k) rest positions
+        if np.any(local < 0):
+            raise RuntimeError("a flux block has unknowns outside the rest split")
+        counts = np.zeros(n_rest, dtype=np.int64)
+        counts[local.ravel()] = k
+        bi = np.concatenate([[0], np.cumsum(counts)])
+        bj = np.empty(bi[-1], dtype=np.int64)
+        self._slot = (bi[local][:, :, None] + np.arange(k)).reshape(len(blocks), k * k)
+        bj[self._slot] = np.tile(local, (1, k)) + r0
+        self._bi, self._bj = bi.astype(PETSc.IntType), bj.astype(PETSc.IntType)
+        self._bv = np.zeros(bi[-1])
+        self.B = PETSc.Mat().createAIJ(((n_rest, rest.getSize()),) * 2, comm=comm)
+        self.B.setPreallocationCSR((self._bi, self._bj))
+        self.B.assemble()
+        self._M = solver.M
+        self._A_wr = self._A_rw = self._A_ww = self._T = None
+        self.S = None
+        self._assemble()            # the sparsity (B = 0 until M has values)
+
+    def update(self, vals):
+        """S_p from the bordered matrix M, whose CSR values are vals (after M.assemble())."""
+        k = self._k
+        blk = vals[self._pos].reshape(-1, k, k)
+        self._bv[self._slot] = np.linalg.inv(blk).reshape(len(blk), k * k)
+        self.B.setValuesCSR(self._bi, self._bj, self._bv)
+        self.B.assemble()
+        self._assemble()
+
+    def _assemble(self):
+        M, w, rest = self._M, self._w, self._rest
+        self._A_wr = M.createSubMatrix(w, rest, submat=self._A_wr)
+        self._A_rw = M.createSubMatrix(rest, w, submat=self._A_rw)
+        self._A_ww = M.createSubMatrix(w, w, submat=self._A_ww)
+        self._T = self._A_wr.matMatMult(self.B, self._A_rw, result=self._T)
+        if self.S is None:
+            self.S = self._A_ww.duplicate(copy=True)
+            self.S.axpy(-1.0, self._T, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+        else:
+            self.S.zeroEntries()
+            self.S.axpy(1.0, self._A_ww, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+            self.S.axpy(-1.0, self._T, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
 
 
 def _reason_name(reason: int) -> str:

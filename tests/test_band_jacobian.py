@@ -102,5 +102,5 @@ def test_krylov_newton_step_matches_lu_and_index_sets_split_the_unknowns():
         x[name] = solver.x.array_r.copy()
     assert solver.total_its == 1 and solver.total_linear > 1      # Krylov iterations counted
     np.testing.assert_allclose(x["krylov"], x["lu"], rtol=1e-8, atol=1e-10)
-    f, s = solver.index_sets()
+    f, s = solver.index_sets().values()
     assert f.getSize() + s.getSize() == solver.N and s.getSize() == 1
