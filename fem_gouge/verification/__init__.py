@@ -6,6 +6,8 @@
     robustness.py   the hard-case suite: a band run checked at every accepted step
                     (admissible states, a <= a0, finite series, the first-law residual
                     against the one the model implies)
+    elastic_states.py   an elastic layer's state with a band across it, the x-invariant
+                    extension of a 1-D band run (banded_state)
 
 Tests, benchmarks and demos import these; the product (fem_gouge and its CLI) never does.
 They build on the product's shared pieces (fem_gouge.laws, numerics, problem, scenario) so
