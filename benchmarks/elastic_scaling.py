@@ -10,10 +10,10 @@ and Krylov iterations per Newton iteration.
     .venv/bin/python benchmarks/elastic_scaling.py --cells 1e4 1e5 1e6 --solvers krylov lu
     mpirun -n 2 .venv/bin/python benchmarks/elastic_scaling.py --cells 1e5
 
---scene: the weak-spot scene on W = 2 L (elastic-weak-spot, h_min 0.05, h_max 0.2), stepped
-adaptively to strain 0.2 with each solver; Newton and Krylov iterations per phase: loading
-before the flow (strain < 0.15), onset (to the nucleation at 0.156), the tip running (to 0.1724,
-when it reaches the end) and the band spanning the layer.  'amg' is the solver before the field
+--scene: the weak-spot scene on W = 2 L (elastic-weak-spot with h_min 0.05, h_max 0.2,
+rtol 1e-4), stepped adaptively to strain 0.2 with each solver; Newton and Krylov iterations per
+phase: loading before the flow (strain < 0.15), onset (to the nucleation at 0.156), the tip
+running (to 0.1724, when it reaches the end) and the band spanning the layer.  'amg' is the solver before the field
 split (BoomerAMG on the whole mixed matrix: the layout without its elliptic block), stopped after
 --budget seconds.
 
@@ -118,7 +118,8 @@ def scene(solver: str, budget: float) -> dict:
     """The weak-spot scene (W = 2 L, coarse) to strain 0.2 with `solver` ('amg': the whole-
     matrix BoomerAMG): per phase accepted steps, Newton and Krylov iterations, wall time."""
     scn = scenario.load("elastic-weak-spot").with_options(
-        W=2.0, h_min=0.05, h_max=0.2, linear_solver="lu" if solver == "lu" else "krylov")
+        W=2.0, h_min=0.05, h_max=0.2, rtol=1e-4,
+        linear_solver="lu" if solver == "lu" else "krylov")
     with _whole_matrix_amg() if solver == "amg" else contextlib.nullcontext():
         prob = ElasticLayerProblem(scn, comm=MPI.COMM_WORLD)
     sol, g = prob.solver, scn.loading.gdot
