@@ -13,9 +13,9 @@ and Krylov iterations per Newton iteration.
 --scene: the weak-spot scene on W = 2 L (elastic-weak-spot with h_min 0.05, h_max 0.2,
 rtol 1e-4), stepped adaptively to strain 0.2 with each solver; Newton and Krylov iterations per
 phase: loading before the flow (strain < 0.15), onset (to the nucleation at 0.156), the tip
-running (to 0.1724, when it reaches the end) and the band spanning the layer.  'amg' is the solver before the field
-split (BoomerAMG on the whole mixed matrix: the layout without its elliptic block), stopped after
---budget seconds.
+running (to 0.1724, when it reaches the end) and the band spanning the layer.  'amg' is the
+solver before the field split (BoomerAMG on the whole mixed matrix: the layout without its
+elliptic block), stopped after --budget seconds.
 
     .venv/bin/python benchmarks/elastic_scaling.py --scene --solvers krylov lu amg
 

@@ -19,8 +19,9 @@ from .. import compat
 
 
 def banded_state(prob, profile: dict, stress: float) -> np.ndarray:
-    """The x-invariant state of ElasticLayerProblem `prob` (its state layout; triangles) from a band's
-    profile (y, chi, a, plastic_strain at its nodes; BandProblem.profile()) and stress (Pa)."""
+    """The x-invariant state of ElasticLayerProblem `prob` (its state layout; triangles) from
+    a band's profile (y, chi, a, plastic_strain at its nodes; BandProblem.profile()) and
+    stress (Pa)."""
     fm, b, G = prob.forms, prob.blocks, prob.P.G
     if compat.cell_name(prob.mesh) != "triangle":
         raise ValueError("banded_state needs a triangle mesh")
