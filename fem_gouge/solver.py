@@ -626,12 +626,12 @@ class _EllipticSchur:
     'krylov' split ('rest', 'w'):  S_p = A_ww - A_wr B^-1 A_rw,  B^-1 the inverse of the
     diagonal blocks of A_rr over the layout's flux_blocks (the unknowns through which the w rows
     see the rest: the elastic layer's gamma_pl per cell, tau = G (grad w - gamma_pl)), zero on
-    every other row of the rest (A_wr has no other columns).  So S_p is the elastic operator
-    softened by the plastic tangent of each cell at frozen chi and a, which BoomerAMG then
-    takes.  PETSc's own 'selfp' (B = the diagonal of A_rr) drops the coupling of the two
-    components of gamma_pl: in a band (weak-spot scene, W = 2 L, strain 0.19) it needed 19
-    Krylov iterations per Newton iteration instead of 7.8.  Recomputed from M's values at every
-    change of M (_set_matrix_values)."""
+    every other row of the rest (A_wr is zero in every other column).  So S_p is the elastic
+    operator softened by the plastic tangent of each cell at frozen chi and a, which BoomerAMG
+    then takes.  PETSc's own 'selfp' (B = the diagonal of A_rr) drops the coupling of the two
+    components of gamma_pl: in a band (weak-spot scene, W = 2 L, strains 0.18 and 0.19, steps of
+    1e-3) it needed 19-22 Krylov iterations per Newton iteration instead of 7.8-7.9.
+    Recomputed from M's values at every change of M (_set_matrix_values)."""
 
     def __init__(self, solver, rest: PETSc.IS, w: PETSc.IS):
         comm = solver.comm
