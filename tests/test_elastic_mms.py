@@ -24,7 +24,6 @@ DG0 stress jumps between cells; ElasticForms): without it the chi error stalls (
 0.043).
 """
 import numpy as np
-import pytest
 import ufl
 from mpi4py import MPI
 
