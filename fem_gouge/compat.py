@@ -13,7 +13,7 @@ import inspect
 
 import numpy as np
 import ufl
-from dolfinx import cpp as _cpp, fem, io
+from dolfinx import cpp as _cpp, fem, io, mesh as _mesh
 from dolfinx.fem import petsc as fem_petsc
 from petsc4py import PETSc
 
@@ -67,8 +67,13 @@ class GmshSession:
 
 def model_to_mesh(model, comm, rank: int, gdim: int):
     """dolfinx mesh (and cell, facet tags) from a gmsh model living on `rank` (0.7+: returns the
-    same triple; 0.8+: a MeshData named tuple, and gmshio moved arguments)."""
+    same triple; 0.8+: a MeshData named tuple, and gmshio moved arguments).  Ghosted by shared
+    facets in every version (0.5's default; 0.7+ ghosts nothing unless asked), so that interior
+    facet integrals (the elastic layer's chi diffusion) see the facets between ranks."""
     from dolfinx.io import gmshio
+    if _NEW_API:
+        partitioner = _mesh.create_cell_partitioner(_mesh.GhostMode.shared_facet)
+        return gmshio.model_to_mesh(model, comm, rank, gdim=gdim, partitioner=partitioner)
     return gmshio.model_to_mesh(model, comm, rank, gdim=gdim)
 
 
