@@ -18,6 +18,14 @@ def cli(tmp_path):
     return call
 
 
+def integral(mesh, expr, degree: int) -> float:
+    """int expr dx over the whole mesh, a fixed Gauss rule of this degree (summed over ranks)."""
+    from mpi4py import MPI
+    from fem_gouge import compat
+    form = compat.form(expr * compat.gauss_measure(mesh, degree))
+    return mesh.comm.allreduce(compat.assemble_scalar_local(form), op=MPI.SUM)
+
+
 def mpirun(n, *args, timeout=900):
     """Run `python args...` under mpirun with n ranks (root allowed)."""
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",

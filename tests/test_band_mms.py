@@ -8,6 +8,7 @@ import pytest
 import ufl
 from mpi4py import MPI
 
+from conftest import integral
 from fem_gouge import compat, laws
 from fem_gouge.forms import BandForms, chi_rate_strong
 from fem_gouge.mesh import interval_mesh
@@ -56,8 +57,7 @@ def solve(h, closure):
     assert ok, reason
 
     def norm(expr):
-        f = compat.form(expr * compat.gauss_measure(mesh, 8))
-        return np.sqrt(mesh.comm.allreduce(compat.assemble_scalar_local(f), op=MPI.SUM))
+        return np.sqrt(integral(mesh, expr, 8))
 
     fields = [(fm.chi, chi_ex)] + (list(zip(fm.stz, stz_ex)) if transient else [])
     errs = [norm((u - e) ** 2) / norm(e ** 2) for u, e in fields]

@@ -9,6 +9,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
+from conftest import integral
 from fem_gouge import compat, scenario
 from fem_gouge.band import BandProblem
 from fem_gouge.band_outputs import SERIES_COLUMNS
@@ -136,11 +137,8 @@ def _mms_error(n):
                                               linear_solver="lu"))
     ok, _, reason = solver.solve()
     assert ok, reason
-    dx = compat.gauss_measure(mesh, 6)
-
     def norm(e):
-        return np.sqrt(mesh.comm.allreduce(compat.assemble_scalar_local(compat.form(e * dx)),
-                                           op=MPI.SUM))
+        return np.sqrt(integral(mesh, e, 6))
     e_w = norm((fm.w - w_e) ** 2) / norm(w_e ** 2)
     e_tau = norm(ufl.dot(fm.tau - tau_e, fm.tau - tau_e)) / norm(ufl.dot(tau_e, tau_e))
     assert norm(ufl.dot(tau_e, tau_e)) / np.sqrt(2 * W * L) < 0.1 * P.s0   # below yield

@@ -27,6 +27,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
+from conftest import integral
 from fem_gouge import compat, laws
 from fem_gouge.forms import ElasticForms, chi_rate_strong
 from fem_gouge.params import Params
@@ -98,20 +99,15 @@ def solve(case, n):
     ok, _, reason = solver.solve()
     assert ok, reason
 
-    dx = compat.gauss_measure(mesh, 6)
-
-    def integral(e):
-        return mesh.comm.allreduce(compat.assemble_scalar_local(compat.form(e * dx)),
-                                   op=MPI.SUM)
-
     def rel(err, ref):
-        return np.sqrt(integral(err) / integral(ref))
+        return np.sqrt(integral(mesh, err, 6) / integral(mesh, ref, 6))
     errs = (rel((fm.chi - chi_e) ** 2, (chi_e - CHI0) ** 2), rel((fm.a - a_e) ** 2, a_e ** 2),
             rel(ufl.dot(fm.tau - tau_e, fm.tau - tau_e), ufl.dot(tau_e, tau_e)))
     _, tn = nodal("chi", tn_e)
     _, tx = nodal("chi", tau_e[0])
     diff = gdot_e / a_e ** 3 * ufl.div(laws.diffusivity_chi(P, a_e) * ufl.grad(a_e ** 3 * chi_e))
-    ratio = integral(abs(diff)) / integral(abs(laws.chi_source(P, tn_e, chi_e, a_e)))
+    ratio = integral(mesh, abs(diff), 6) / integral(mesh, abs(laws.chi_source(P, tn_e, chi_e,
+                                                                            a_e)), 6)
     return np.array(errs), (tn.min() / P.s0, np.abs(tx).max() / P.s0, ratio)
 
 
