@@ -134,10 +134,28 @@ def mixed_space(mesh, parts):
 
 
 def sub_space_dofs(V, i: int):
-    """(Vi, dofs): the collapsed sub-space i of the mixed space V and, for each local dof of
-    Vi (owned, then ghosts; blocked per node for a vector sub-space), its local dof in V."""
-    Vi, dofs = V.sub(i).collapse()
-    return Vi, np.asarray(dofs, dtype=np.int64)
+    """(Vi, dofs): a space Vi of the element of sub-space i of the mixed space V, on V's mesh,
+    and for each local dof of Vi (owned, then ghosts; blocked per node for a vector sub-space)
+    its local dof in V.  The two dofmaps are matched cell by cell instead of by
+    V.sub(i).collapse(), whose dof reordering on 0.5.2 (graph::reorder_gps) grows like the
+    square of the cells for the DG0 2-vector sub-space (169 s at 3.2e5 cells)."""
+    sub = V.sub(i)
+    element = sub.ufl_element()
+    Vi = fem.functionspace(V.mesh, element) if _NEW_API else fem.FunctionSpace(V.mesh, element)
+    bs = Vi.dofmap.index_map_bs
+    blocks = _cells_by_row(Vi.dofmap.list)               # (cells, nodes): the blocks of Vi
+    parent = _cells_by_row(sub.dofmap.list)              # the dofs of V, per cell
+    if parent.shape == blocks.shape and bs > 1 and sub.dofmap.bs == bs:
+        parent = (parent[:, :, None] * bs + np.arange(bs)).reshape(len(parent), -1)
+    if parent.shape != (blocks.shape[0], blocks.shape[1] * bs):
+        raise RuntimeError(f"sub-space {i}: {parent.shape} dofs of V per cell for "
+                           f"{blocks.shape} blocks of size {bs}")
+    im = Vi.dofmap.index_map
+    dofs = np.full((im.size_local + im.num_ghosts) * bs, -1, dtype=np.int64)
+    dofs[(blocks[:, :, None] * bs + np.arange(bs)).ravel()] = parent.ravel()
+    if dofs.min(initial=0) < 0:
+        raise RuntimeError(f"sub-space {i}: a dof belongs to no local cell")
+    return Vi, dofs
 
 
 def function(V, name: str | None = None):

@@ -379,7 +379,7 @@ class ElasticForms:
         self.F = F
         self.J = ufl.derivative(F, self.u, ufl.TrialFunction(self.V))
 
-        # each component's collapsed space and the dof of V of each of its local dofs
+        # each component's space and the dof of V of each of its local dofs (compat.sub_space_dofs)
         self.n_owned = compat.owned_nodes(self.V) * compat.block_size(self.V)
         self.sub = {name: compat.sub_space_dofs(self.V, i)
                     for i, name in enumerate(self.components)}
@@ -394,7 +394,7 @@ class ElasticForms:
 
     def owned(self, name: str) -> np.ndarray:
         """The owned dofs of V of component `name`, in the order of the owned dofs of its
-        collapsed space (blocked per cell for gamma)."""
+        own space (blocked per cell for gamma)."""
         Vi, d = self.sub[name]
         n = compat.owned_nodes(Vi) * compat.block_size(Vi)
         if np.any(d[:n] >= self.n_owned) or np.any(d[n:] < self.n_owned):

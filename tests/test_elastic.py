@@ -57,6 +57,31 @@ def test_x_invariant_elastic_layer_reproduces_the_band():
     assert np.abs(tau[0::2]).max() <= 1e-8 * s1["stress"][-1]
 
 
+def test_component_spaces_map_into_V_as_collapse_does():
+    """compat.sub_space_dofs (each component's own space matched to V cell by cell) against
+    V.sub(i).collapse(): a field written into V through either map fills the same dofs of V
+    with the same values (checked on both cell types; a cell-wise map that mixes up the
+    components or the cells fails this)."""
+    P = Params(kappa0=1.0)
+    for quad in (False, True):
+        mesh = compat.rectangle_mesh(MPI.COMM_WORLD, 0.0, -1.0, 0.3, 1.0, 3, 5) if not quad \
+            else ElasticLayerProblem(coarse("elastic-layer", W=0.3, nx=3,
+                                            cell_type="quadrilateral")).mesh
+        fm = ElasticForms(P, mesh, gdot=0.1, L=1.0)
+        assert fm.components == ("w", "gamma", "chi", "a")
+        for i, name in enumerate(fm.components):
+            (Vi, dofs), (Vc, dofs_c) = fm.sub[name], fm.V.sub(i).collapse()
+            into_V = []
+            for V, d in ((Vi, dofs), (Vc, np.asarray(dofs_c))):
+                xy = compat.dof_coordinates(V)
+                f = 1.0 + (i + 1) * xy[:, 0] + xy[:, 1] ** 2
+                u = np.full(len(compat.values(fm.u)), np.nan)
+                u[d] = np.column_stack([f, -f]).ravel() if name == "gamma" else f
+                into_V.append(u)
+            np.testing.assert_array_equal(np.isnan(into_V[0]), np.isnan(into_V[1]))
+            np.testing.assert_allclose(into_V[0], into_V[1], rtol=0, atol=1e-14)
+
+
 def _jacobian_state(fm, P):
     """A state with tau varying in both directions, above yield in the middle, chi and a
     varying, and a base slightly different."""
