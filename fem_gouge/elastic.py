@@ -58,11 +58,11 @@ class ElasticLayerProblem(problem.MeshOutputs):
                                                                          layer=True)
         self.L = scn.mesh.L
         self.forms = fm = ElasticForms(self.P, self.mesh, scn.loading.gdot, self.L)
-        self.solver = BorderedSolver(fm, scn.solver.newton_options())
         self.n = fm.n_owned
         # the state layout: each component's owned dofs of V in turn
         owned = [fm.owned(c) for c in fm.components]
         self._perm = np.concatenate(owned)
+        self.solver = BorderedSolver(fm, scn.solver.newton_options(), update_order=self._perm)
         bounds = np.cumsum([0] + [len(o) for o in owned])
         self.blocks = dict(zip(fm.components, (slice(b0, b1) for b0, b1 in
                                                zip(bounds[:-1], bounds[1:]))))

@@ -111,7 +111,10 @@ class BorderedSolver:
     It alone maps the problem's state (set_iterate, set_base, iterate, rate) to the forms and
     to the dimensionless Newton vector (pack, unpack)."""
 
-    def __init__(self, forms, options: NewtonOptions):
+    def __init__(self, forms, options: NewtonOptions, update_order: np.ndarray | None = None):
+        """update_order: the entries of an update in the order the NewtonTest of solve() expects
+        them (a problem whose state lists the unknowns otherwise than V, as
+        fem_gouge.elastic.ElasticLayerProblem does; None: the solver's own order)."""
         if options.linear_solver not in ("lu", "krylov"):
             raise ParameterError(f"linear_solver = {options.linear_solver!r}: expected 'lu' or "
                                  "'krylov'")
@@ -167,6 +170,7 @@ class BorderedSolver:
         self._row_scale_f = self._row_scale[:self.n_f]
         self._row_scale_dt = None
         self._dy = np.empty(self.n_loc)           # the update in physical units
+        self._update_order = update_order
 
         # PETSc objects
         self.x = PETSc.Vec().createMPI((self.n_loc, self.N), comm=self.comm)
@@ -531,8 +535,9 @@ class BorderedSolver:
             y.scale(lam)
         if self._newton is not None:        # the NewtonTest, on the update about to be applied
             self._newton_it += 1
+            dy = np.multiply(y.array_r, self.x_scale, out=self._dy)
             self._verdict = self._newton.check(
-                self._newton_it, np.multiply(y.array_r, self.x_scale, out=self._dy))
+                self._newton_it, dy if self._update_order is None else dy[self._update_order])
 
     # --- one step ------------------------------------------------------------------------------
     def solve(self, newton=None, jacobian: str = "every"):

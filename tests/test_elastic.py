@@ -103,6 +103,32 @@ def _jacobian_state(fm, P):
     compat.set_constant(fm.dt, 2e-3)
 
 
+def test_newton_test_sees_the_updates_in_the_state_layout():
+    """The stepper's NewtonTest measures each update against scales in the problem's state
+    layout (components in turn), not in V's dof order: the updates it is shown add up to the
+    change of the state over the step, entry by entry (in V's order they did not, and the
+    Newton iterations then depended on the partition)."""
+    from fem_gouge.stepping import NewtonTest
+    prob = ElasticLayerProblem(coarse("elastic-layer", W=0.3, nx=3))
+    u0 = prob.state()
+    Vw = prob.forms.sub["w"][0]
+    y = compat.dof_coordinates(Vw)[:compat.owned_nodes(Vw), 1]
+    u0[prob.blocks["w"]] = 1.2 * prob.P.s0 / prob.P.G * y        # above yield: gamma flows
+    prob.set_state(u0)
+    seen = []
+
+    def norm(dy):
+        seen.append(dy.copy())
+        return float(np.abs(dy).max()) / 1e-12
+    ok, its, _ = prob.try_step(0.0, 1e-4 / prob.scn.loading.gdot,
+                               newton=NewtonTest(norm, 1.0, 30, patient=True))
+    assert ok and its >= 2
+    change = prob.trial_state() - u0
+    assert np.abs(change[prob.blocks["gamma"]]).max() > 1e-7      # the step moves gamma
+    np.testing.assert_allclose(-np.sum(seen, axis=0), change, rtol=0,
+                               atol=1e-10 * np.abs(change).max())
+
+
 def test_jacobian_matches_finite_differences():
     P = Params(D0=1e8)
     mesh = compat.rectangle_mesh(MPI.COMM_WORLD, 0.0, -1.0, 0.3, 1.0, 2, 6)
