@@ -62,13 +62,14 @@ CELL_TYPES = ("triangle", "quadrilateral")
 
 def layer_mesh(comm=MPI.COMM_WORLD, W: float = 0.5, L: float = 1.0, h_min: float = 1e-2,
                h_max: float = 5e-2, fine_width: float = 0.3, nx: int = 0,
-               cell_type: str = "triangle", geo: Path = LAYER_GEO):
+               cell_type: str = "triangle", periodic: bool = False, geo: Path = LAYER_GEO):
     """Mesh of the layer [0, W] x [-L, L] from fem_gouge/meshes/layer.geo, graded in y as
     interval_mesh.
 
     nx > 0: structured, the graded interval extruded along x in nx layers (so every vertical line
     of nodes is the 1-D mesh and an x-independent state is exactly representable); nx = 0:
     unstructured, isotropic cells of the graded size.  cell_type 'triangle' or 'quadrilateral'.
+    periodic: the nodes of x = W are those of x = 0 moved by W (structured meshes: always).
     Made on rank 0, distributed over comm."""
     check_interval_options(L, h_min, h_max, fine_width)
     if not (isinstance(W, (int, float)) and np.isfinite(W) and W > 0):
@@ -82,7 +83,8 @@ def layer_mesh(comm=MPI.COMM_WORLD, W: float = 0.5, L: float = 1.0, h_min: float
     if cells > 2e7:
         raise ParameterError(f"h_min = {h_min}, nx = {nx}: about {cells:.2g} cells; refuse")
     return _mesh_geo(comm, geo, dict(W=W, L=L, h_min=h_min, h_max=h_max, fine_width=fine_width,
-                                     nx=nx, quad=int(cell_type == "quadrilateral")), dim=2)
+                                     nx=nx, quad=int(cell_type == "quadrilateral"),
+                                     periodic=int(bool(periodic))), dim=2)
 
 
 def _mesh_geo(comm, geo: Path, parameters: dict, dim: int):
@@ -182,7 +184,7 @@ def from_options(comm, opts, layer: bool = False):
         return mesh
     if layer:
         return layer_mesh(comm, opts.W, opts.L, opts.h_min, opts.h_max, opts.fine_width, opts.nx,
-                          opts.cell_type)
+                          opts.cell_type, opts.ends == "periodic")
     return interval_mesh(comm, opts.L, opts.h_min, opts.h_max, opts.fine_width)
 
 

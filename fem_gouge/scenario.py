@@ -118,6 +118,9 @@ class MeshOptions:
                  why="2-D meshes are refused above 2e7 cells")
     cell_type: str = option("triangle", "-", "-", "-", "2-D layer: 'triangle' or 'quadrilateral'",
                         check="choice", choices=("triangle", "quadrilateral"))
+    ends: str = option("free", "-", "-", "-", "2-D elastic layer: its ends x = 0 and W "
+                   "'free' (traction-free) or 'periodic' (x = W the same points as x = 0)",
+                   check="choice", choices=("free", "periodic"))
     msh_file: str | None = option(None, "-", "-", "-", "a user's gmsh .msh file instead of the built-in "
                               "mesh (empty: none); 1-D for kind 'band', 2-D for 'layer'",
                               check="any", suffix=".msh")
@@ -268,6 +271,8 @@ class Scenario:
         if self.dim == 2 and not math.isnan(ini.center) and ini.center > self.mesh.W:
             raise ParameterError(f"center = {ini.center:g} m lies beyond the layer's end W = "
                                  f"{self.mesh.W:g} m")
+        if self.mesh.ends == "periodic":
+            self._check_periodic()
         sol, g = self.solver, self.loading.gdot
         if not math.isfinite(self.loading.end_strain / g):
             raise ParameterError(f"gdot = {g!r}: the run time end_strain/gdot overflows")
@@ -287,6 +292,20 @@ class Scenario:
                     f"would be below dt_min = {sol.dt_min:g} s (or {MIN_LANDING:g} of the time); "
                     "drop it or move it")
             t_prev, s_prev = t, s
+
+    def _check_periodic(self):
+        """ends = 'periodic' is for the elastic layer, with a periodic initial perturbation."""
+        if self.kind != "elastic-layer":
+            raise ParameterError(f"ends = 'periodic': only for kind 'elastic-layer', not "
+                                 f"{self.kind!r} (its ends carry no stress field)")
+        ini, W = self.initial, self.mesh.W
+        if ini.perturbation == "cosine" and ini.amplitude > 0:
+            periods = ini.wavenumber * W / (2.0 * math.pi)
+            if abs(periods - round(periods)) > 1e-9 * max(1.0, periods):
+                raise ParameterError(
+                    f"wavenumber = {ini.wavenumber:g} rad/m: with ends = 'periodic' the cosine "
+                    f"must fit the layer, a multiple of 2 pi / W = {2 * math.pi / W:g} rad/m "
+                    f"({periods:.4g} periods on W = {W:g} m)")
 
     def with_options(self, **changes) -> "Scenario":
         """A copy with options changed by their (unique) names, validated."""

@@ -6,6 +6,9 @@
 //           h_x = W/nx by the graded h_y; the nodes of every vertical line are those of the 1-D
 //           interval mesh)
 //   nx = 0  unstructured: isotropic cells of the same graded size everywhere
+//   periodic = 1 (unstructured) copies the mesh of the edge x = 0 onto x = W (a gmsh periodic
+//           constraint), so that the nodes of the two ends match (structured meshes have that
+//           by construction: every vertical line of nodes is the same)
 //   quad = 1 recombines the triangles into quadrilaterals (Blossom; gmsh 4.8's frontal-Delaunay
 //           for quads, Mesh.Algorithm = 8, crashes on this geometry).
 // From the command line: gmsh layer.geo -2 -setnumber nx 40 -setnumber quad 1 -o layer.msh
@@ -16,7 +19,8 @@ DefineConstant[
   h_max = {5e-2, Name "Parameters/h_max"},
   fine_width = {0.3, Name "Parameters/fine_width"},
   nx = {0, Name "Parameters/nx"},
-  quad = {0, Name "Parameters/quad"}
+  quad = {0, Name "Parameters/quad"},
+  periodic = {0, Name "Parameters/periodic"}
 ];
 Point(1) = {0, -L, 0};
 Point(2) = {0, 0, 0};
@@ -63,6 +67,9 @@ Else
   Plane Surface(1) = {1};
   Curve Loop(2) = {3, 6, 7, -2};
   Plane Surface(2) = {2};
+  If (periodic)
+    Periodic Curve {5, 6} = {1, 2} Translate {W, 0, 0};
+  EndIf
   If (quad)
     Mesh.RecombineAll = 1;
   EndIf
