@@ -22,6 +22,11 @@ Initial compactivity (eq:x_init extruded along x, its sech term modulated):
                  'gaussian' p = exp(-(x - x_0 - x_c)^2 / ell^2): one weak spot at x_c (by
                            default W/2, on the mid-line; ell: option correlation_length, here
                            the spot's half-width)
+
+A periodic layer (elastic layer, ends = 'periodic') has a periodic p: 'random' with
+q_m = 2 pi m / W (period W), 'gaussian' with x - x_0 - x_c taken modulo W into [-W/2, W/2) (the
+spot and its images); a 'cosine' must have a whole number of periods on W (fem_gouge.scenario
+checks it).
 """
 from __future__ import annotations
 
@@ -46,15 +51,18 @@ def x_extent(mesh) -> tuple[float, float]:
     return lo, hi
 
 
-def random_field(x, W: float, correlation_length: float, seed: int) -> np.ndarray:
-    """The 'random' p(x) of the module docstring at the coordinates x (measured from x_0)."""
+def random_field(x, W: float, correlation_length: float, seed: int,
+                 periodic: bool = False) -> np.ndarray:
+    """The 'random' p(x) of the module docstring at the coordinates x (measured from x_0);
+    periodic: of period W."""
     ell = float(correlation_length)
     q_max = 2.0 * math.sqrt(-math.log(SPECTRUM_CUTOFF)) / ell
-    M = max(1, math.ceil(q_max * W / math.pi))
+    half_waves = 2.0 if periodic else 1.0        # q_m = half_waves pi m / W
+    M = max(1, math.ceil(q_max * W / (half_waves * math.pi)))
     if M > MAX_MODES:
         raise ParameterError(f"correlation_length = {ell:g}: {M} Fourier modes on W = {W:g}; "
                              f"at most {MAX_MODES}")
-    q = math.pi * np.arange(1, M + 1) / W
+    q = half_waves * math.pi * np.arange(1, M + 1) / W
     amp = np.exp(-(q * ell) ** 2 / 8.0)                  # sqrt(S_m)
     rng = np.random.default_rng(int(seed))
     alpha, beta = rng.standard_normal(M), rng.standard_normal(M)
@@ -72,29 +80,33 @@ def center(ini, W: float) -> float:
     return 0.5 * W if math.isnan(ini.center) else float(ini.center)
 
 
-def perturbation(ini, x, W: float) -> np.ndarray:
-    """p(x) of the scenario's [initial] table at x measured from the left edge."""
+def perturbation(ini, x, W: float, periodic: bool = False) -> np.ndarray:
+    """p(x) of the scenario's [initial] table at x measured from the left edge (periodic: of
+    period W)."""
     if ini.perturbation == "cosine":
         return np.cos(ini.wavenumber * (np.asarray(x, dtype=float) - center(ini, W)))
     if ini.perturbation == "random":
-        return random_field(x, W, ini.correlation_length, ini.seed)
+        return random_field(x, W, ini.correlation_length, ini.seed, periodic)
     if ini.perturbation == "gaussian":
-        return np.exp(-((np.asarray(x, dtype=float) - center(ini, W))
-                        / ini.correlation_length) ** 2)
+        d = np.asarray(x, dtype=float) - center(ini, W)
+        if periodic:
+            d = np.mod(d + 0.5 * W, W) - 0.5 * W
+        return np.exp(-(d / ini.correlation_length) ** 2)
     return np.zeros(np.shape(x))
 
 
-def modulation(ini, mesh, x) -> np.ndarray | float:
+def modulation(ini, mesh, x, periodic: bool = False) -> np.ndarray | float:
     """1 + amplitude p(x - x_0) at the node x-coordinates x of a 2-D layer mesh (1.0 without a
-    perturbation); ParameterError if it is negative somewhere (chi would drop below chibar) or
-    if a perturbation is asked for on a 1-D mesh.  Collective on 2-D meshes."""
+    perturbation; periodic: p of period W); ParameterError if it is negative somewhere (chi
+    would drop below chibar) or if a perturbation is asked for on a 1-D mesh.  Collective on
+    2-D meshes."""
     if ini.perturbation == "none" or ini.amplitude == 0.0:
         return 1.0
     if compat.gdim(mesh) != 2:
         raise ParameterError(f"perturbation = {ini.perturbation!r} needs a 2-D layer "
                              "(kind = 'layer')")
     x0, x1 = x_extent(mesh)
-    m = 1.0 + ini.amplitude * perturbation(ini, np.asarray(x) - x0, x1 - x0)
+    m = 1.0 + ini.amplitude * perturbation(ini, np.asarray(x) - x0, x1 - x0, periodic)
     low = compat.mesh_comm(mesh).allreduce(float(m.min()) if m.size else np.inf, op=MPI.MIN)
     if low < 0.0:
         raise ParameterError(f"amplitude = {ini.amplitude:g}: 1 + amplitude p(x) reaches "
