@@ -57,7 +57,9 @@ class ElasticLayerProblem(problem.MeshOutputs):
         self.mesh = mesh if mesh is not None else mesh_mod.from_options(comm, scn.mesh,
                                                                          layer=True)
         self.L = scn.mesh.L
-        self.forms = fm = ElasticForms(self.P, self.mesh, scn.loading.gdot, self.L)
+        periodic = scn.mesh.ends == "periodic"
+        self.forms = fm = ElasticForms(self.P, self.mesh, scn.loading.gdot, self.L,
+                                       ends=scn.mesh.ends)
         self.n = fm.n_owned
         # the state layout: each component's owned dofs of V in turn
         owned = [fm.owned(c) for c in fm.components]
@@ -67,24 +69,27 @@ class ElasticLayerProblem(problem.MeshOutputs):
         self.blocks = dict(zip(fm.components, (slice(b0, b1) for b0, b1 in
                                                zip(bounds[:-1], bounds[1:]))))
         x0, x1 = layer_mod.x_extent(self.mesh)
-        self.outputs = ElasticOutputs(fm, self.L, x0 + layer_mod.center(scn.initial, x1 - x0))
+        self.outputs = ElasticOutputs(fm, self.L, x0 + layer_mod.center(scn.initial, x1 - x0),
+                                      x1 - x0 if periodic else None)
         self.rejections = {}
         self.t = 0.0
         self._trial = False
 
         # initial state: w = y s_init/G (uniform stress s_init), gamma = 0, chi of eq:x_init
-        # (modulated along x as on the thin layer), a = a0
+        # (modulated along x as on the thin layer, periodically for periodic ends), a = a0
         ini, P = scn.initial, self.P
         state = np.zeros(self.n)
         Vw = fm.sub["w"][0]
         y_w = compat.dof_coordinates(Vw)[:compat.owned_nodes(Vw), 1]
         state[self.blocks["w"]] = y_w * scn.loading.s_init / P.G
         xy = compat.dof_coordinates(fm.Q)[:compat.owned_nodes(fm.Q)]
-        state[self.blocks["chi"]] = ini.profile(xy[:, 1], self.L,
-                                                layer_mod.modulation(ini, self.mesh, xy[:, 0]))
+        state[self.blocks["chi"]] = ini.profile(
+            xy[:, 1], self.L, layer_mod.modulation(ini, self.mesh, xy[:, 0], periodic))
         if fm.evolve_a:
             state[self.blocks["a"]] = P.a0
-        self.set_state(state)
+        # periodic ends: the slaves exactly their masters (the modulation is periodic to
+        # round-off)
+        self.set_state(self._from_solver(self.solver.periodic(self._to_solver(state))))
 
     # --- layouts: the state (components in turn) <-> the solver's (the dofs of V) -------------
     def _to_solver(self, state: np.ndarray) -> np.ndarray:
@@ -251,7 +256,7 @@ class ElasticOutputs:
     """Series, nodal output fields and profiles of an ElasticForms state (the forms' u, u_n and
     dt hold the accepted state, the base of its step and its h when add() is called)."""
 
-    def __init__(self, forms: ElasticForms, L: float, x_c: float):
+    def __init__(self, forms: ElasticForms, L: float, x_c: float, period: float | None = None):
         self.forms, self.P, self.L, self.comm = forms, forms.P, L, forms.comm
         P, fm = self.P, forms
         Q = fm.Q
@@ -286,7 +291,7 @@ class ElasticOutputs:
             mean_gdot_pl=fm.gdot_pl * dx_v,
             **{k: r * dx_v for k, r in rates.items()}).items()}
         self._line = MidLine(fm.mesh)
-        self._mid_plane = MidPlane(Q, x_c)
+        self._mid_plane = MidPlane(Q, x_c, period)
         self.energy = EnergyBudget(BAND_INTEGRATED)
         self._boundary = EnergyBudget()      # its plastic_work total: int stress gdot dt
         self._rows, self._row = [], None
@@ -384,15 +389,24 @@ class ElasticOutputs:
 
 
 class MidPlane:
-    """The P1 nodes of the mid-plane y = 0 in the order of x, on every rank (collective)."""
+    """The P1 nodes of the mid-plane y = 0 in the order of x, on every rank (collective).  A
+    periodic layer (period: its length W) keeps those within half a period beyond x_c, x - x_c
+    taken modulo W (the slaves on x = x_max left out: they are the nodes on x = x_min)."""
 
-    def __init__(self, Q, x_c: float):
+    def __init__(self, Q, x_c: float, period: float | None = None):
         self.comm, self.x_c = compat.mesh_comm(Q.mesh), float(x_c)
         n = compat.owned_nodes(Q)
         xy = compat.dof_coordinates(Q)[:n]
         scale = self.comm.allreduce(float(np.abs(xy).max(initial=0.0)), op=MPI.MAX)
-        self._mine = np.flatnonzero(np.abs(xy[:, 1]) <= 1e-12 * max(scale, 1.0))
-        x = np.concatenate(self.comm.allgather(xy[self._mine, 0]))
+        tol = 1e-12 * max(scale, 1.0)
+        on = np.abs(xy[:, 1]) <= tol
+        x = xy[:, 0]
+        if period is not None:
+            on &= x < layer_mod.x_extent(Q.mesh)[1] - tol
+            x = self.x_c + np.mod(x - self.x_c, period)
+            on &= x <= self.x_c + 0.5 * period + tol
+        self._mine = np.flatnonzero(on)
+        x = np.concatenate(self.comm.allgather(x[self._mine]))
         self._order = np.argsort(x, kind="stable")
         self.x = x[self._order]
 

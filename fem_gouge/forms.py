@@ -51,7 +51,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from . import compat, laws
+from . import compat, laws, periodic
 from .mesh import y_axis
 from .numerics import complex_step
 from .params import Params, ParameterError
@@ -108,6 +108,9 @@ class RowLayout:
                 in blocks coupled only among themselves in their own rows' time and flow terms
                 (the elastic layer's gamma_pl of each cell); the Schur preconditioner on the
                 elliptic block inverts these diagonal blocks exactly (needed with elliptic)
+    periodic    (slaves, masters): global indices (the solver's numbering of the field rows,
+                the same on every rank) of the unknowns tied u_slave = u_master by periodic
+                ends, all pairs on every rank (fem_gouge.periodic); None: no such pairs
     """
     scale: np.ndarray
     weight: np.ndarray
@@ -117,6 +120,7 @@ class RowLayout:
     driven_rate: np.ndarray | None = None
     elliptic: np.ndarray | None = None
     flux_blocks: np.ndarray | None = None
+    periodic: tuple | None = None
 
     @classmethod
     def blocked(cls, component_scales, lumped_mass: np.ndarray, component_positive=None):
@@ -310,6 +314,9 @@ class ElasticForms:
              solutions)
     L        the half-width: y in [-L, L] (the driven rows are the w nodes at |y| = L)
     w_extra, chi_extra   UFL sources added to the w and chi equations (manufactured solutions)
+    ends     'free' (x = 0, W traction-free) or 'periodic' (the mesh's nodes on x = W tied to
+             those on x = 0: pairs, fem_gouge.periodic; the chi diffusion's facet term is not
+             assembled across that seam, docs/layer.md)
 
     Attributes used by the solver and the problem: V, u, u_n, dt, components, evolve_a,
     evolve_s (False) and s = s_n = None (no global unknown), scales, row_layout(), F, J; for the outputs tau,
@@ -317,7 +324,8 @@ class ElasticForms:
     """
 
     def __init__(self, P: Params, mesh, gdot: float, L: float, *, evolve_a: bool | None = None,
-                 w_extra=None, chi_extra=None, diffusion_degree: int = DIFFUSION_DEGREE):
+                 w_extra=None, chi_extra=None, diffusion_degree: int = DIFFUSION_DEGREE,
+                 ends: str = "free"):
         if compat.gdim(mesh) != 2:
             raise ParameterError("kind 'elastic-layer' needs a 2-D mesh")
         if P.closure != "quasi-stationary":
@@ -325,6 +333,8 @@ class ElasticForms:
                                  "quasi-stationary closure")
         if diffusion_degree < 1:
             raise ParameterError(f"diffusion_degree = {diffusion_degree}: must be >= 1")
+        if ends not in ("free", "periodic"):
+            raise ParameterError(f"ends = {ends!r}: expected 'free' or 'periodic'")
         self.P, self.mesh, self.gdot, self.L = P, mesh, float(gdot), float(L)
         self.comm = compat.mesh_comm(mesh)
         self.evolve_a = (P.kappa0 > 0) if evolve_a is None else bool(evolve_a)
@@ -391,6 +401,9 @@ class ElasticForms:
         self.lumped_mass = b.array_r[:self.n_owned].copy()
         chi_owned = self.owned("chi")
         self.volume = self.comm.allreduce(float(self.lumped_mass[chi_owned].sum()), op=MPI.SUM)
+        self.pairs = None
+        if ends == "periodic":       # the P1 components' pairs (gamma, DG0, has none)
+            self.pairs = periodic.dof_pairs(self, [c for c in self.components if c != "gamma"])
 
     def owned(self, name: str) -> np.ndarray:
         """The owned dofs of V of component `name`, in the order of the owned dofs of its
@@ -424,4 +437,4 @@ class ElasticForms:
         return RowLayout(scale=scale, weight=weight, positive=np.sort(np.concatenate(positive)),
                          algebraic=w_dofs[~edge], driven=w_dofs[edge],
                          driven_rate=self.gdot * y[edge], elliptic=w_dofs,
-                         flux_blocks=g_dofs.reshape(-1, 2))
+                         flux_blocks=g_dofs.reshape(-1, 2), periodic=self.pairs)

@@ -87,6 +87,7 @@ from petsc4py import PETSc
 from . import compat
 from .numerics import positive_fraction
 from .params import ParameterError
+from .periodic import PeriodicRows
 
 KRYLOV_RTOL = 1e-9   # relative residual reduction of one Krylov solve
 ELASTIC_SPLIT = {"pc_type": "fieldsplit", "pc_fieldsplit_type": "schur",
@@ -154,7 +155,10 @@ class BorderedSolver:
             self.b_F_ds = compat.create_vector(self.F_ds_c)
             self.b_G_du = compat.create_vector(self.G_du_c)
         layout = fm.row_layout()
-        self.w = layout.weight                           # weight per owned field row
+        # periodic ends: the system's rows transformed (fem_gouge.periodic); None: free ends
+        self._periodic = None if layout.periodic is None else PeriodicRows(
+            layout.periodic, layout.weight, self._u_owned, self.comm, self.f0, self.N_f)
+        self.w = layout.weight if self._periodic is None else self._periodic.weight
         self._positive = slice(0, self.n_f) if layout.positive is None else layout.positive
         self._driven, self._driven_rate = layout.driven, layout.driven_rate
         self._elliptic, self._flux_blocks = layout.elliptic, layout.flux_blocks
@@ -192,9 +196,13 @@ class BorderedSolver:
         self.matrix_updates = 0              # changes of M, each one factorisation (LU)
 
     # --- the bordered matrix ------------------------------------------------------------------
-    def _build_matrix(self, layout):
+    def _field_matrix(self, dt: float) -> PETSc.Mat:
+        """The assembled field Jacobian, transformed for periodic ends."""
         compat.assemble_matrix_into(self.A_ff, self.J_c)
-        ai, aj, _ = self.A_ff.getValuesCSR()
+        return self.A_ff if self._periodic is None else self._periodic.matrix(self.A_ff, dt)
+
+    def _build_matrix(self, layout):
+        ai, aj, _ = self._field_matrix(float(self._dt_value)).getValuesCSR()
         ai = np.asarray(ai, dtype=np.int64)
         aj = np.asarray(aj, dtype=np.int64)
         nrow = self.n_f
@@ -216,18 +224,38 @@ class BorderedSolver:
         self._rows_of_entry = rows_of_entry
         self._ff_col_scale = self._global_col_scale[aj]
         self._vals = np.zeros(len(new_aj))
-        self._identity = np.zeros(len(new_aj))      # I (time rows only) in the CSR layout of M
+        # T, the part of M that does not depend on h, in its CSR layout: I on the time rows
+        # (zero on algebraic ones); periodic ends: the pairs' rows (PeriodicRows.fixed_rows)
+        self._identity = np.zeros(len(new_aj))
         rows = np.repeat(np.arange(len(new_ai) - 1), np.diff(new_ai))
         self._identity[new_aj == rows + self.f0] = 1.0
         if layout.algebraic is not None:
             self._identity[self._entries_of(new_ai, layout.algebraic)] = 0.0
-        self._driven_entries = None if layout.driven is None else \
-            self._entries_of(new_ai, layout.driven)
+        fixed = [] if layout.driven is None else [layout.driven]     # rows M takes from T
+        if self._periodic is not None:
+            time_rows = np.ones(self.n_f, dtype=bool)
+            time_rows[[] if layout.algebraic is None else layout.algebraic] = False
+            r, c, v = self._periodic.fixed_rows(time_rows)
+            self._identity[self._entries_of(new_ai, self._periodic.slaves)] = 0.0
+            self._identity[self._positions(new_ai, new_aj, r, c)] = v
+            fixed.append(self._periodic.slaves)
+        self._fixed_entries = self._entries_of(new_ai, np.concatenate(fixed)) if fixed else None
         M = PETSc.Mat().createAIJ(((self.n_loc, self.N), (self.n_loc, self.N)), comm=self.comm)
         M.setPreallocationCSR((self._ai, self._aj))
         M.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         M.assemble()
         self.M = M
+
+    def _positions(self, ai, aj, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Positions in the CSR arrays (ai, aj) of M of the entries (local row, global
+        column); RuntimeError if one is not in the sparsity."""
+        keys = np.repeat(np.arange(len(ai) - 1, dtype=np.int64), np.diff(ai)) * self.N \
+            + np.asarray(aj, dtype=np.int64)
+        want = np.asarray(rows, dtype=np.int64) * self.N + np.asarray(cols, dtype=np.int64)
+        pos = np.searchsorted(keys, want)
+        if not np.array_equal(keys[np.minimum(pos, len(keys) - 1)], want):
+            raise RuntimeError("a periodic pair's entry is not in the Jacobian's sparsity")
+        return pos
 
     @staticmethod
     def _entries_of(ai: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -315,7 +343,13 @@ class BorderedSolver:
         self.set_step(1.0)
         self.pack(out=self.x.array)
         self.residual(None, self.x, self.r)
-        return -self.r.array_r * self.x_scale
+        rate = -self.r.array_r * self.x_scale
+        return rate if self._periodic is None else self._periodic.copy_masters(rate)
+
+    def periodic(self, state: np.ndarray) -> np.ndarray:
+        """state with each periodic slave set to its master (state itself for free ends;
+        collective)."""
+        return state if self._periodic is None else self._periodic.copy_masters(state)
 
     def _sum(self, local: float) -> float:
         return local if self.size == 1 else self.comm.allreduce(local, op=MPI.SUM)
@@ -334,9 +368,11 @@ class BorderedSolver:
             r.set(0.0)       # SNES stops now and never reads this residual
             return
         compat.assemble_vector_into(self.b_F, self.F_c)
-        row_scale = self._row_scale_for(float(self._dt_value))
+        dt = float(self._dt_value)
+        b = self.b_F if self._periodic is None else self._periodic.vector(self.b_F, dt)
+        row_scale = self._row_scale_for(dt)
         ra = r.array
-        np.multiply(self._row_scale_f, self.b_F.array_r[:self.n_f], out=ra[:self.n_f])
+        np.multiply(self._row_scale_f, b.array_r[:self.n_f], out=ra[:self.n_f])
         if self._driven is not None:
             d = self._driven
             ra[d] = (self._u_owned[d] - self._un_values[d]
@@ -359,8 +395,7 @@ class BorderedSolver:
             return                           # M is I - h K for this h already (see solve)
         self.unpack(x)
         dt = float(self._dt_value)
-        compat.assemble_matrix_into(self.A_ff, self.J_c)
-        _, _, av = self.A_ff.getValuesCSR()
+        _, _, av = self._field_matrix(dt).getValuesCSR()
         self._row_scale_for(dt)
         row_scale = self._row_scale_f
         vals = self._vals
@@ -382,8 +417,8 @@ class BorderedSolver:
                 J_ss = 1.0 / dt - k * G_ds
                 srow = np.concatenate([row * col_scale, [J_ss * sc]]) * dt / sc
                 vals[len(vals) - self.N:] = srow
-        if self._driven_entries is not None:
-            vals[self._driven_entries] = self._identity[self._driven_entries]
+        if self._fixed_entries is not None:
+            vals[self._fixed_entries] = self._identity[self._fixed_entries]
         np.divide(np.subtract(self._identity, vals, out=self._K), dt, out=self._K)
         self._K_h, self._K_valid = dt, True      # keep K = (I - J)/h for later steps
         self.jacobian_evaluations += 1
