@@ -10,19 +10,28 @@ With T the matrix that adds each slave row to its master row and zeroes the slav
 the slave rows w_s (e_s - e_m) (w_s the slave row's weight), the residual F and Jacobian J of
 the free layer become
 
-    F_p = T F + C u / dt,     J_p = T J + C / dt,
+    F_p = T F + C u / dt,     J_p = T J T^t + C / dt,
 
 so the master row is the equation of the whole periodic node (both halves of its test
 function, weight w_m + w_s) and the slave row, after the solver's row scaling dt/(w_s scale),
-reads (u_s - u_m)/scale.  Driven rows (the w nodes at |y| = L) are given data and get no pair.
+reads (u_s - u_m)/scale.  T^t (the identity with each slave's column moved onto its master's:
+T^t v is v with each slave entry replaced by its master's) makes J_p the Jacobian of F_p along
+periodic updates, which is all Newton needs from a periodic iterate (a Newton update then
+satisfies the slave rows, u_s - u_m = 0, so J_p and the full T J + C/dt give the same update);
+unlike T J + C/dt it is the periodic mesh's own matrix in the master rows (no column of a slave
+beside that of its master: BoomerAMG on the elastic block needs that; with T J + C/dt the
+field-split Krylov solver did not converge in 1000 iterations), the time term of a master row
+is its identity, and the slave unknowns appear in the slave rows only.  Driven rows (the w
+nodes at |y| = L) are given data and get no pair.
 """
 from __future__ import annotations
 
 import numpy as np
-from mpi4py import MPI
 from petsc4py import PETSc
 
 from . import compat
+from .layer import x_extent
+from .mesh import y_extent
 from .params import ParameterError
 
 
@@ -34,8 +43,8 @@ def dof_pairs(forms, names, tol: float = 1e-9):
     comm, V = forms.comm, forms.V
     f0 = compat.node_range(V)[0] * compat.block_size(V)
     driven = forms.row_layout().driven
-    x0, x1 = _extent(comm, forms.mesh, 0)
-    y0, y1 = _extent(comm, forms.mesh, 1)
+    x0, x1 = x_extent(forms.mesh)
+    y0, y1 = y_extent(forms.mesh)
     eps = tol * max(x1 - x0, y1 - y0)
     slaves, masters = [], []
     for name in names:
@@ -61,13 +70,6 @@ def dof_pairs(forms, names, tol: float = 1e-9):
     slaves, masters = np.concatenate(slaves), np.concatenate(masters)
     order = np.argsort(slaves)
     return slaves[order], masters[order]
-
-
-def _extent(comm, mesh, axis: int):
-    x = compat.geometry_coordinates(mesh)[:, axis]
-    lo = comm.allreduce(float(x.min()) if x.size else np.inf, op=MPI.MIN)
-    hi = comm.allreduce(float(x.max()) if x.size else -np.inf, op=MPI.MAX)
-    return lo, hi
 
 
 class PeriodicRows:
@@ -98,21 +100,20 @@ class PeriodicRows:
         # T: the identity, each slave row added to its master's and then zeroed
         self.T = matrix((rows[free], self.masters), (rows[free] + f0, self.master_slaves),
                         (one[free], one[self.masters]))
+        # T^t: the identity with the slave rows e_m (T^t u: u with each slave set to its master)
+        self.Tt = matrix((rows[free], self.slaves), (rows[free] + f0, self.slave_masters),
+                         (one[free], one[self.slaves]))
         # C: the slave rows w_s (e_s - e_m)
         w_s = weight[self.slaves]
         self.C = matrix((self.slaves, self.slaves), (self.slaves + f0, self.slave_masters),
                         (w_s, -w_s))
-        # E: the identity with the slave rows e_m (u <- u with each slave set to its master)
-        self.E = matrix((rows[free], self.slaves), (rows[free] + f0, self.slave_masters),
-                        (one[free], one[self.slaves]))
         self._u = PETSc.Vec().createWithArray(u_owned, size=(n, N), comm=comm)
         self._b, self._Cu, self._v, self._out = (self._u.duplicate() for _ in range(4))
-        self._TA = self._A = None
+        self._TAT = self._A = None
         self._v.array[:] = weight
         self.T.mult(self._v, self._out)            # w_m + w_s on master rows
-        self._own = np.array(weight, dtype=float)
         self.weight = self._out.array_r.copy()
-        self.weight[self.slaves] = weight[self.slaves]
+        self.weight[self.slaves] = w_s
 
     def vector(self, b: PETSc.Vec, dt: float) -> PETSc.Vec:
         """T b + C u / dt (its own vector, overwritten by the next call)."""
@@ -122,38 +123,32 @@ class PeriodicRows:
         return self._b
 
     def matrix(self, A: PETSc.Mat, dt: float) -> PETSc.Mat:
-        """T A + C / dt, A of a fixed sparsity (its own matrix, of a fixed sparsity too,
+        """T A T^t + C / dt, A of a fixed sparsity (its own matrix, of a fixed sparsity too,
         overwritten by the next call)."""
-        self._TA = self.T.matMult(A, result=self._TA)
+        self._TAT = self.T.matMatMult(A, self.Tt, result=self._TAT)
         if self._A is None:
-            self._A = self._TA.duplicate(copy=True)
+            self._A = self._TAT.duplicate(copy=True)
             self._A.axpy(1.0 / dt, self.C, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
         else:
             self._A.zeroEntries()
-            self._A.axpy(1.0, self._TA, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+            self._A.axpy(1.0, self._TAT, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
             self._A.axpy(1.0 / dt, self.C, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
         return self._A
 
     def copy_masters(self, values: np.ndarray) -> np.ndarray:
-        """values (owned entries, solver numbering) with each slave entry set to its master's
-        (a new array; collective)."""
+        """T^t values: values (owned entries, solver numbering) with each slave entry set to its
+        master's (a new array; collective)."""
         self._v.array[:] = values
-        self.E.mult(self._v, self._out)
+        self.Tt.mult(self._v, self._out)
         return self._out.array_r.copy()
 
-    def fixed_rows(self, time_rows: np.ndarray):
-        """(local rows, global columns, values): the entries of the step matrix M = T - h K
-        (dimensionless, fem_gouge.solver) that do not depend on h and come from the pairs: each
-        slave row e_s - e_m, and each master row with a time term (time_rows: a mask over the
-        local rows) the time term of its whole node, w_m/W at m and w_s/W at s (W = w_m + w_s,
-        equal scales of the two unknowns)."""
-        m = self.masters[time_rows[self.masters]]
-        s = self.master_slaves[time_rows[self.masters]]
-        share = self._own[m] / self.weight[m]
-        return (np.concatenate([self.slaves, self.slaves, m, m]),
-                np.concatenate([self.slaves + self.f0, self.slave_masters, m + self.f0, s]),
-                np.concatenate([np.ones(len(self.slaves)), -np.ones(len(self.slaves)),
-                                share, 1.0 - share]))
+    def slave_rows(self):
+        """(local rows, global columns, values) of the slave rows e_s - e_m of the step matrix
+        M (dimensionless, fem_gouge.solver): they do not depend on h."""
+        ones = np.ones(len(self.slaves))
+        return (np.concatenate([self.slaves, self.slaves]),
+                np.concatenate([self.slaves + self.f0, self.slave_masters]),
+                np.concatenate([ones, -ones]))
 
 
 def _aij(comm, n: int, N: int, rows, cols, vals) -> PETSc.Mat:

@@ -42,8 +42,10 @@ Linear solvers (NewtonOptions.linear_solver, the scenario option of the same nam
 Rows.  What the solver knows of the field rows comes from the forms' row_layout()
 (fem_gouge.forms.RowLayout): the scale of each unknown, the weight of each row, which unknowns
 must stay positive, which rows are algebraic (no time term: the elastic layer's equilibrium) and
-which are driven ((u - base)/h = a given rate: its boundary displacement).  A band's layout is
-every row lumped and every unknown positive.
+which are driven ((u - base)/h = a given rate: its boundary displacement), and which unknowns
+periodic ends tie (RowLayout.periodic: the solver then works on the rows transformed by
+fem_gouge.periodic.PeriodicRows, T A_ff T^t + C/dt and T b_F + C u/dt, a master row weighted
+by its whole node).  A band's layout is every row lumped and every unknown positive.
 
 Scaling.  Newton runs on dimensionless unknowns x = u / scale (chi/chi_hat0, a/a0, s/s0; with the
 transient closure also Lambda/(2 exp(-1/chi_hat0)) and mu) and
@@ -54,7 +56,9 @@ the line search merit) weigh chi, a and s alike instead of being dominated by s 
 
 Newton with a kept Jacobian (`solve(newton=..., jacobian='kept')`, what the time stepper
 uses).  In the scaled unknowns the step Jacobian is exactly T - h K, K the Jacobian of the rates
-(the lumped time term T is the identity on the time rows, zero on algebraic ones), so K is kept from the last fresh evaluation and the matrix
+(the lumped time term T is the identity on the time rows, zero on algebraic ones; with periodic
+ends a slave row is its constraint, h-independent like a driven row), so K is kept from the
+last fresh evaluation and the matrix
 for a new h is rebuilt from it without any assembly; the factorisation is redone only when h
 changes (PETSc's PCSetUp skips it when the matrix is unchanged).  The iteration stops when the
 stepper's NewtonTest says so, on the update dy: the test runs in the line-search pre-check, where
@@ -225,7 +229,7 @@ class BorderedSolver:
         self._ff_col_scale = self._global_col_scale[aj]
         self._vals = np.zeros(len(new_aj))
         # T, the part of M that does not depend on h, in its CSR layout: I on the time rows
-        # (zero on algebraic ones); periodic ends: the pairs' rows (PeriodicRows.fixed_rows)
+        # (zero on algebraic ones); periodic ends: the slave rows (PeriodicRows.slave_rows)
         self._identity = np.zeros(len(new_aj))
         rows = np.repeat(np.arange(len(new_ai) - 1), np.diff(new_ai))
         self._identity[new_aj == rows + self.f0] = 1.0
@@ -233,9 +237,7 @@ class BorderedSolver:
             self._identity[self._entries_of(new_ai, layout.algebraic)] = 0.0
         fixed = [] if layout.driven is None else [layout.driven]     # rows M takes from T
         if self._periodic is not None:
-            time_rows = np.ones(self.n_f, dtype=bool)
-            time_rows[[] if layout.algebraic is None else layout.algebraic] = False
-            r, c, v = self._periodic.fixed_rows(time_rows)
+            r, c, v = self._periodic.slave_rows()
             self._identity[self._entries_of(new_ai, self._periodic.slaves)] = 0.0
             self._identity[self._positions(new_ai, new_aj, r, c)] = v
             fixed.append(self._periodic.slaves)
@@ -434,7 +436,7 @@ class BorderedSolver:
             self._schur.update(vals)
 
     def _matrix_for_kept_jacobian(self, h: float):
-        """M <- T - h K (no assembly; T the identity on the time rows); a no-op when M already
+        """M <- T - h K (no assembly; T the h-independent part, _identity); a no-op when M already
         is that matrix."""
         if h != self._K_h:
             self._vals[:] = self._identity - h * self._K
