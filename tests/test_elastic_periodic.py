@@ -221,14 +221,20 @@ SCRIPT = textwrap.dedent('''
 
     out, solver = sys.argv[1], sys.argv[2]
     scn = dataclasses.replace(scenario.load("layer-2d"), kind="elastic-layer").with_options(
-        W=0.3, nx=0, h_min=2.5e-2, h_max=8e-2, end_strain=0.14, linear_solver=solver,
+        W=2.0, nx=0, h_min=0.1, h_max=0.3, end_strain=0.14, linear_solver=solver,
         fixed_dt=True, integrator="bdf2", dt_initial_strain=1e-3, ends="periodic",
-        perturbation="random", amplitude=0.3, correlation_length=0.1, seed=3)
+        perturbation="random", amplitude=0.3, correlation_length=0.3, seed=3)
     prob = ElasticLayerProblem(scn, comm=MPI.COMM_WORLD)
+    # the pairs whose slave and master are owned by different ranks
+    starts = np.array(MPI.COMM_WORLD.allgather(prob.solver.f0))
+    slaves, masters = prob.forms.pairs
+    across = int(np.sum(np.searchsorted(starts, slaves, side="right")
+                        != np.searchsorted(starts, masters, side="right")))
     series, _ = simulate(scn, prob)
     prof = prob.profile()
     if MPI.COMM_WORLD.rank == 0:
-        np.savez(out, t=series["time"], **{k: series[k] for k in prob.series_columns},
+        np.savez(out, t=series["time"], across=across,
+                 **{k: series[k] for k in prob.series_columns},
                  **{"profile_" + k: v for k, v in prof.items()})
 ''')
 
@@ -236,10 +242,11 @@ SCRIPT = textwrap.dedent('''
 @pytest.mark.mpi
 @pytest.mark.parametrize("solver", ["lu", "krylov"])
 def test_periodic_two_ranks_agree_with_one(tmp_path, solver):
-    """The pairs found across ranks: 1 and 2 ranks give the same series and profiles to 1e-8
-    (as tests/test_elastic_mpi.py for free ends)."""
+    """The pairs found across ranks (a layer W = 2 L, so that the partition cuts it across x
+    and pairs span the ranks): 1 and 2 ranks give the same series and profiles to 1e-8 (as
+    tests/test_elastic_mpi.py for free ends)."""
     serial, par = (mpirun_npz(n, tmp_path, SCRIPT, "periodic_run", solver) for n in (1, 2))
-    assert len(serial["t"]) == len(par["t"])
+    assert par["across"] > 0 and len(serial["t"]) == len(par["t"])
     assert serial["mean_gdot_pl"][-1] > 0
     for key in ("stress", "chi_center", "a_center", "gdot_pl_center", "mean_gdot_pl",
                 "plastic_work", "fracture_energy", "elastic_energy", "boundary_work"):
