@@ -29,6 +29,7 @@ NAMES = sorted(FIELDS)
 # a band scenario without output strains: the cross-field checks are those of chibar + chip,
 # dt_min and end_strain only; gdot = 10 /s
 BAND = dataclasses.replace(S.load("homogeneous-fast"), kind="band")
+ELASTIC = dataclasses.replace(BAND, kind="elastic-layer")   # ends = 'periodic' needs the kind
 SCALE = int(os.environ.get("FEM_GOUGE_HYPOTHESIS_SCALE", "1"))   # more examples: e.g. 20
 FAST = settings(max_examples=20 * SCALE, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow])
@@ -182,9 +183,10 @@ def test_values_in_range_are_accepted_and_round_trip(name, data):
     v = data.draw(in_range(name), label=name)
     text = as_text(name, v, data.draw(st.integers(0, 3)))
     parsed = parse_value(name, text)
-    scn = BAND.with_options(**companions(name, v), **{name: parsed})
+    base = ELASTIC if name == "ends" else BAND
+    scn = base.with_options(**companions(name, v), **{name: parsed})
     assert same(scn.options()[name], canonical(name, v)), (text, parsed)
-    direct = BAND.with_options(**companions(name, v), **{name: v})
+    direct = base.with_options(**companions(name, v), **{name: v})
     assert same(direct.options()[name], canonical(name, v))
     back = S.from_options(json.loads(json.dumps(S.to_options(scn))))
     assert all(same(back.options()[k], x) for k, x in scn.options().items())
