@@ -1,7 +1,8 @@
 """The elastic layer (kind = 'elastic-layer'): antiplane shear of the 2-D layer [0, W] x [-L, L]
 with the stress a field, tau = G (grad w - gamma_pl), in quasi-static equilibrium div tau = 0,
-driven by w = +-(L s_init/G + V t) on y = +-L (V = gdot L), traction-free at x = 0 and W
-(docs/layer.md "Elastic layers"; the forms: fem_gouge.forms.ElasticForms).
+driven by w = +-(L s_init/G + V t) on y = +-L (V = gdot L), traction-free at x = 0 and W or
+periodic in x ([mesh] ends; fem_gouge.periodic) (docs/layer.md "Elastic layers"; the forms:
+fem_gouge.forms.ElasticForms).
 
     prob = ElasticLayerProblem(scn)               # comm=MPI.COMM_WORLD
     AdaptiveStepper(prob, scn.stepper_options()).run(scn.loading.end_strain / scn.loading.gdot)

@@ -58,9 +58,9 @@ Newton with a kept Jacobian (`solve(newton=..., jacobian='kept')`, what the time
 uses).  In the scaled unknowns the step Jacobian is exactly T - h K, K the Jacobian of the rates
 (the lumped time term T is the identity on the time rows, zero on algebraic ones; with periodic
 ends a slave row is its constraint, h-independent like a driven row), so K is kept from the
-last fresh evaluation and the matrix
-for a new h is rebuilt from it without any assembly; the factorisation is redone only when h
-changes (PETSc's PCSetUp skips it when the matrix is unchanged).  The iteration stops when the
+last fresh evaluation and the matrix for a new h is rebuilt from it without any assembly; the
+factorisation is redone only when h changes (PETSc's PCSetUp skips it when the matrix is
+unchanged).  The iteration stops when the
 stepper's NewtonTest says so, on the update dy: the test runs in the line-search pre-check, where
 the update is known before it is applied, and the SNES convergence test reports its verdict; after
 an update that passed, the residual at the new iterate (which SNES evaluates but never uses once
@@ -436,8 +436,8 @@ class BorderedSolver:
             self._schur.update(vals)
 
     def _matrix_for_kept_jacobian(self, h: float):
-        """M <- T - h K (no assembly; T the h-independent part, _identity); a no-op when M already
-        is that matrix."""
+        """M <- T - h K (no assembly; T the h-independent part, _identity); a no-op when M
+        already is that matrix."""
         if h != self._K_h:
             self._vals[:] = self._identity - h * self._K
             self._K_h = h
