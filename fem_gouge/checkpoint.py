@@ -74,11 +74,21 @@ def _meta_digest(meta: dict) -> str:
     return _sha256_text(_canonical({k: v for k, v in meta.items() if k != "meta_sha256"}))
 
 
+# options added after checkpoints were first written, at the value that reproduces the runs
+# before them: left out of scenario_hash at that value, so those checkpoints still resume
+HASH_NEUTRAL = {"ends": "free"}
+
+
 def scenario_hash(scn) -> str:
-    """sha256 of the resolved options of scn (scenario.to_options): what a checkpoint of a run
-    of scn carries, and what a run directory's marker records (fem_gouge.output)."""
+    """sha256 of the resolved options of scn (scenario.to_options, without the HASH_NEUTRAL
+    ones at their neutral value): what a checkpoint of a run of scn carries, and what a run
+    directory's marker records (fem_gouge.output)."""
     from .scenario import to_options
-    return _sha256_text(_canonical(to_options(scn)))
+    record = to_options(scn)
+    options = record["options"]
+    record["options"] = {k: v for k, v in options.items()
+                         if not (k in HASH_NEUTRAL and v == HASH_NEUTRAL[k])}
+    return _sha256_text(_canonical(record))
 
 
 _MESH_HASHES = weakref.WeakKeyDictionary()

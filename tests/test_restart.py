@@ -122,3 +122,17 @@ def test_interrupted_transient_run_resumes_to_the_uninterrupted_result(tmp_path)
     with meshio.xdmf.TimeSeriesReader(str(tmp_path / "run" / "fields.xdmf")) as reader:
         reader.read_points_cells()
         assert {"Lambda", "m"} <= set(reader.read_data(reader.num_steps - 1)[1])
+
+
+def test_an_option_added_at_its_neutral_value_keeps_the_scenario_hash():
+    """A checkpoint written before [mesh] ends existed carries the hash of the options without
+    it; with ends = 'free' (what those runs did) the hash is still that one, so the checkpoint
+    resumes; ends = 'periodic' is another scenario."""
+    from fem_gouge import checkpoint, scenario
+    scn = scenario.load("elastic-weak-spot")
+    before = scenario.to_options(scn)
+    assert before["options"].pop("ends") == "free"
+    assert checkpoint.scenario_hash(scn) == \
+        checkpoint._sha256_text(checkpoint._canonical(before))
+    assert checkpoint.scenario_hash(scn.with_options(ends="periodic")) != \
+        checkpoint.scenario_hash(scn)
