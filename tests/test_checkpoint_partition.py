@@ -121,14 +121,18 @@ OF_PLASTIC_WORK = (energy.RESIDUAL, energy.DIFFUSION)
 
 def _rel_diffs(a, b) -> dict:
     """{column: max over the rows of |b - a| / |a|} of the series.csv of two runs (for
-    OF_PLASTIC_WORK: / |plastic work of a|)."""
+    OF_PLASTIC_WORK: / |plastic work of a|, at least 1e-12 of its largest: before the flow
+    the plastic work is 0 while the diffusion work is 1e-15 J/m^3, whose last bits differ
+    between partitions)."""
     sa, sb = read_series(a / "series.csv"), read_series(b / "series.csv")
     assert list(sa) == list(sb) and len(sa["time"]) == len(sb["time"])
+    work = np.abs(np.asarray(sa["plastic_work"], dtype=float))
+    work_scale = np.maximum(work, 1e-12 * work.max(initial=0.0))
     out = {}
     for c in sa:
         x, y = np.asarray(sa[c], dtype=float), np.asarray(sb[c], dtype=float)
         d = np.abs(y - x)
-        scale = np.abs(np.asarray(sa["plastic_work"], dtype=float) if c in OF_PLASTIC_WORK else x)
+        scale = work_scale if c in OF_PLASTIC_WORK else np.abs(x)
         out[c] = float(np.divide(d, scale, out=np.where(d > 0, np.inf, 0.0),
                                  where=scale != 0).max())
     return out
