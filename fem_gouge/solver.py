@@ -239,7 +239,7 @@ class BorderedSolver:
         if self._periodic is not None:
             r, c, v = self._periodic.slave_rows()
             self._identity[self._entries_of(new_ai, self._periodic.slaves)] = 0.0
-            self._identity[self._positions(new_ai, new_aj, r, c)] = v
+            self._identity[self._positions(r, c, "a periodic pair's entry is")] = v
             fixed.append(self._periodic.slaves)
         self._fixed_entries = self._entries_of(new_ai, np.concatenate(fixed)) if fixed else None
         M = PETSc.Mat().createAIJ(((self.n_loc, self.N), (self.n_loc, self.N)), comm=self.comm)
@@ -248,15 +248,17 @@ class BorderedSolver:
         M.assemble()
         self.M = M
 
-    def _positions(self, ai, aj, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        """Positions in the CSR arrays (ai, aj) of M of the entries (local row, global
-        column); RuntimeError if one is not in the sparsity."""
+    def _positions(self, rows: np.ndarray, cols: np.ndarray, what: str) -> np.ndarray:
+        """Positions in M's CSR arrays (_ai, _aj) of the entries (local row, global column),
+        in the shape of rows; RuntimeError naming `what` if one is not in the sparsity (M's
+        CSR keys row * N + column ascend)."""
+        ai = np.asarray(self._ai, dtype=np.int64)
         keys = np.repeat(np.arange(len(ai) - 1, dtype=np.int64), np.diff(ai)) * self.N \
-            + np.asarray(aj, dtype=np.int64)
+            + np.asarray(self._aj, dtype=np.int64)
         want = np.asarray(rows, dtype=np.int64) * self.N + np.asarray(cols, dtype=np.int64)
         pos = np.searchsorted(keys, want)
         if not np.array_equal(keys[np.minimum(pos, len(keys) - 1)], want):
-            raise RuntimeError("a periodic pair's entry is not in the Jacobian's sparsity")
+            raise RuntimeError(f"{what} not in the Jacobian's sparsity")
         return pos
 
     @staticmethod
@@ -685,15 +687,10 @@ class _EllipticSchur:
         r0 = (comm.exscan(n_rest) or 0) if comm.size > 1 else 0
         blocks = np.asarray(solver._flux_blocks, dtype=np.int64)   # local rows of M
         k = blocks.shape[1]
-        # the blocks' entries in M's CSR values: M's CSR keys (row * N + column) ascend
-        ai = np.asarray(solver._ai, dtype=np.int64)
-        keys = np.repeat(np.arange(len(ai) - 1, dtype=np.int64) + solver.f0, np.diff(ai)) \
-            * solver.N + np.asarray(solver._aj, dtype=np.int64)
-        rows = np.repeat(blocks + solver.f0, k, axis=1)               # (n, k*k): i-major
-        cols = np.tile(blocks + solver.f0, (1, k))
-        self._pos = np.searchsorted(keys, rows * solver.N + cols)
-        if not np.array_equal(keys[np.minimum(self._pos, len(keys) - 1)], rows * solver.N + cols):
-            raise RuntimeError("a flux block's entries are not in the Jacobian's sparsity")
+        # the blocks' entries in M's CSR values, (n, k*k): i-major
+        self._pos = solver._positions(np.repeat(blocks, k, axis=1),
+                                      np.tile(blocks + solver.f0, (1, k)),
+                                      "a flux block's entries are")
         self._k = k
         # B^-1 in the rest split's numbering (rows of a block: k entries each, others none)
         where = np.full(solver.n_f, -1, dtype=np.int64)
