@@ -155,8 +155,10 @@ class BandForms:
     (UFL, at the new state; stz = (Lambda, mu) or None), F, J (field residual and Jacobian), and
     when evolve_s: F_ds (dR_fields/ds, linear), G (int gdot_pl dx_v), G_du (linear), G_ds
     (functional); lumped_mass (int v_i dx_v per owned row of V), volume (int 1 dx_v,
-    allreduced).
+    allreduced); jacobian_pattern (None: every field couples to every other, the layout
+    dolfinx preallocates).
     """
+    jacobian_pattern = None
 
     def __init__(self, P: Params, mesh, gdot: float, *, evolve_a: bool | None = None,
                  a_given=None, evolve_s: bool = True, extra=None,
@@ -280,6 +282,28 @@ def _with_constants(P: Params, constants: dict):
 TAU_FLOOR = 1e-12      # times s0: |tau| = sqrt(tau . tau + (TAU_FLOOR s0)^2), smooth at tau = 0
 
 
+def coupling_pattern(V, mesh, components, couplings):
+    """A bilinear form on V that is nonzero exactly where a Jacobian with these couplings can
+    be: for each cell, every dof of component i against every dof of the components
+    couplings.get(i, all) in the cell (products of the basis functions, positive at the Gauss
+    points inside the cell).  A facet term adds nothing to it while its test functions are
+    continuous: on a facet they are those of the facet's nodes, which both cells hold."""
+    tests, trials = ufl.split(ufl.TestFunction(V)), ufl.split(ufl.TrialFunction(V))
+
+    def total(f):
+        return sum(f[k] for k in range(f.ufl_shape[0])) if f.ufl_shape else f
+
+    pattern = sum(total(tests[i]) * total(trials[j])
+                  for i, row in enumerate(components)
+                  for j, col in enumerate(components) if col in couplings.get(row, components))
+    return pattern * compat.gauss_measure(mesh, 2)
+
+
+# the components each equation of the elastic layer depends on, where it is not all of them:
+# equilibrium, div G (grad w - gamma_pl) = 0, sees w and gamma only (not chi or a)
+COUPLINGS = {"w": ("w", "gamma")}
+
+
 class ElasticForms:
     """The fields and UFL forms of one implicit step (u - base)/h = f(u) of the elastic layer
     (antiplane shear, docs/layer.md "Elastic layers"): on the 2-D layer [0, W] x [-L, L] the
@@ -319,7 +343,8 @@ class ElasticForms:
              assembled across that seam, docs/layer.md)
 
     Attributes used by the solver and the problem: V, u, u_n, dt, components, evolve_a,
-    evolve_s (False) and s = s_n = None (no global unknown), scales, row_layout(), F, J; for the outputs tau,
+    evolve_s (False) and s = s_n = None (no global unknown), scales, row_layout(), F, J,
+    jacobian_pattern (COUPLINGS: the equilibrium rows see only w and gamma); for the outputs tau,
     tau_norm, gdot_pl (UFL at the new state), chi, a, dx_v, volume.
     """
 
@@ -388,6 +413,7 @@ class ElasticForms:
                 * compat.gauss_measure(mesh, diffusion_degree, "dS")
         self.F = F
         self.J = ufl.derivative(F, self.u, ufl.TrialFunction(self.V))
+        self.jacobian_pattern = coupling_pattern(self.V, mesh, self.components, COUPLINGS)
 
         # each component's space and the dof of V of each of its local dofs (compat.sub_space_dofs)
         self.n_owned = compat.owned_nodes(self.V) * compat.block_size(self.V)

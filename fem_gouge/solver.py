@@ -151,6 +151,8 @@ class BorderedSolver:
         self.J_c = compat.form(fm.J)
         self.b_F = compat.create_vector(self.F_c)
         self.A_ff = compat.create_matrix(self.J_c)
+        if fm.jacobian_pattern is not None:
+            self.A_ff = _cut_layout(self.A_ff, compat.form(fm.jacobian_pattern))
         if self.has_s:
             self.F_ds_c = compat.form(fm.F_ds)
             self.G_c = compat.form(fm.G)
@@ -736,6 +738,24 @@ class _EllipticSchur:
             self.S.zeroEntries()
             self.S.axpy(1.0, self._A_ww, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
             self.S.axpy(-1.0, self._T, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+
+
+def _cut_layout(A: PETSc.Mat, pattern) -> PETSc.Mat:
+    """A copy of A whose layout is cut from A's preallocated one (dolfinx's: every component of
+    V against every other, in each cell and each pair of cells across a facet) to the nonzeros
+    of the compiled bilinear form `pattern` (A is destroyed).  Assembled with zeros ignored,
+    MatAssemblyEnd leaves the slots never set unused; the copy holds only those used.  Zeros
+    stay ignored (the Jacobian's structural zeros cost no insertion), and so do values outside
+    the layout: there the Jacobian is zero times a coefficient, which is not 0 only where the
+    coefficient is not finite (a NaN at a state such as u = 0 before the first set_state;
+    inside the layout a NaN still fails the linear solve, and the step)."""
+    A.setOption(PETSc.Mat.Option.IGNORE_ZERO_ENTRIES, True)
+    compat.assemble_matrix_into(A, pattern)
+    cut = A.duplicate()
+    A.destroy()
+    cut.setOption(PETSc.Mat.Option.IGNORE_ZERO_ENTRIES, True)
+    cut.setOption(PETSc.Mat.Option.NEW_NONZERO_LOCATIONS, False)
+    return cut
 
 
 def _reason_name(reason: int) -> str:

@@ -129,6 +129,29 @@ def test_newton_test_sees_the_updates_in_the_state_layout():
                                atol=1e-10 * np.abs(change).max())
 
 
+def _dense(A) -> np.ndarray:
+    ai, aj, av = A.getValuesCSR()
+    dense = np.zeros(A.getSize())
+    dense[np.repeat(np.arange(len(ai) - 1), np.diff(ai)), aj] = av
+    return dense
+
+
+def test_jacobian_layout_drops_only_zeros():
+    """The solver's cut layout (forms.COUPLINGS, solver._cut_layout) holds every nonzero:
+    the Jacobian assembled into it equals the one in dolfinx's layout (every component against
+    every other, in each cell and facet pair), which has more than twice its entries."""
+    P = Params(D0=1e8)
+    mesh = compat.rectangle_mesh(MPI.COMM_SELF, 0.0, -1.0, 0.6, 1.0, 4, 8)
+    fm = ElasticForms(P, mesh, gdot=0.1, L=1.0)
+    solver = BorderedSolver(fm, NewtonOptions(rtol=1e-10, max_it=30, linear_solver="lu"))
+    _jacobian_state(fm, P)
+    full = compat.create_matrix(solver.J_c)
+    compat.assemble_matrix_into(full, solver.J_c)
+    cut = solver._field_matrix(1.0)
+    np.testing.assert_array_equal(_dense(cut), _dense(full))
+    assert full.getInfo()["nz_allocated"] > 2 * cut.getInfo()["nz_allocated"]
+
+
 def test_jacobian_matches_finite_differences():
     P = Params(D0=1e8)
     mesh = compat.rectangle_mesh(MPI.COMM_WORLD, 0.0, -1.0, 0.3, 1.0, 2, 6)
