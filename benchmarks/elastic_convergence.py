@@ -4,7 +4,9 @@ halved from mesh to mesh:
 
     arrival    the time at which the tip (series column tip: how far from the spot gdot_pl > gdot
                reaches along y = 0) first reaches each distance of ARRIVALS
-    band width at x = W/2 (series column band_width) at each strain of STRAINS
+    band width at x = W/2 (series column band_width: half the maximum along that line) and the
+               integral band width (series column integral_band_width: 2 L <gdot_pl>^2 /
+               <gdot_pl^2> over the layer) at each strain of STRAINS
     the peak stress (the mean traction on y = +-L) and the stress at the end
 
     .venv/bin/python benchmarks/elastic_convergence.py --h-min 0.1 0.05
@@ -47,8 +49,8 @@ def run(h_min: float, rtol: float | None, end: float) -> dict:
     return dict(h_min=h_min, rtol=scn.solver.rtol, ranks=MPI.COMM_WORLD.size,
                 cells=prob.stats()["cells"], wall_s=time.perf_counter() - t,
                 steps=stepper.state.steps, arrival=arrival_times(series),
-                band_width={g: float(np.interp(g, e, series["band_width"]))
-                            for g in STRAINS if g <= end},
+                **{col: {g: float(np.interp(g, e, series[col])) for g in STRAINS if g <= end}
+                   for col in ("band_width", "integral_band_width")},
                 peak_stress=float(series["stress"].max()),
                 end_stress=float(series["stress"][-1]))
 

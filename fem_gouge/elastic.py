@@ -20,8 +20,9 @@ Outputs: the band's series columns (stress = the domain mean of tau_y, which equ
 the mean traction on y = +-L; the point values along the mid-line x = W/2 from nodal fields)
 plus elastic_energy (int |tau|^2/(2G) dA / |Omega|), boundary_work (int stress gdot dt, the
 work of the boundary tractions per unit volume; elastic_energy - its initial value +
-plastic_work = boundary_work up to the time-integration error) and tip (MidPlane.tip: how far
-the band reaches along y = 0 from the perturbation's centre x_c).  The nodal fields gdot_pl, |tau|
+plastic_work = boundary_work up to the time-integration error), tip (MidPlane.tip: how far
+the band reaches along y = 0 from the perturbation's centre x_c) and integral_band_width
+(2 L <gdot_pl>^2 / <gdot_pl^2>, the means over the layer: fem_gouge.widths.integral_width).  The nodal fields gdot_pl, |tau|
 and tau are the vertex-rule averages of their cell values around each node (at a node where
 every cell has the same tau, exactly the law there).
 """
@@ -38,9 +39,9 @@ from .band_outputs import MidLine, SERIES_COLUMNS as BAND_COLUMNS, line_columns
 from .energy import BAND_INTEGRATED, DIFFUSION, EnergyBudget, diffusion_rate, local_rates
 from .forms import ElasticForms
 from .solver import BorderedSolver
-from .widths import level_set_reach
+from .widths import integral_width, level_set_reach
 
-SERIES_COLUMNS = BAND_COLUMNS + ("elastic_energy", "boundary_work", "tip")
+SERIES_COLUMNS = BAND_COLUMNS + ("elastic_energy", "boundary_work", "tip", "integral_band_width")
 OUTPUT_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda", "tau_norm", "tau")
 PROFILE_FIELDS = ("chi", "a", "gdot_pl", "plastic_strain", "Lambda", "tau_norm")
 KEY_TAGS = ("w", "gamma_x", "gamma_y", "chi", "a")   # the component part of a checkpoint key
@@ -290,6 +291,7 @@ class ElasticOutputs:
             stress=fm.tau[1] * fm.dx_e,
             elastic_energy=ufl.dot(fm.tau, fm.tau) / (2.0 * P.G) * fm.dx_e,
             mean_gdot_pl=fm.gdot_pl * dx_v,
+            mean_gdot_pl_sq=fm.gdot_pl * fm.gdot_pl * dx_v,
             **{k: r * dx_v for k, r in rates.items()}).items()}
         self._line = MidLine(fm.mesh)
         self._mid_plane = MidPlane(Q, x_c, period)
@@ -319,7 +321,8 @@ class ElasticOutputs:
         f["Lambda"][:] = laws.Lambda(self.P, f["chi"])
 
     def _make_row(self, dt: float | None) -> dict:
-        ints = self._integrals(("stress", "elastic_energy", "mean_gdot_pl") + BAND_INTEGRATED)
+        ints = self._integrals(("stress", "elastic_energy", "mean_gdot_pl", "mean_gdot_pl_sq")
+                               + BAND_INTEGRATED)
         rates = {k: ints[k] for k in BAND_INTEGRATED}
         power = ints["stress"] * self.forms.gdot
         if dt is not None:
@@ -334,7 +337,9 @@ class ElasticOutputs:
                **{k: float(v[0]) for k, v in cols.items()}, **self.energy.as_dict(),
                "elastic_energy": ints["elastic_energy"],
                "boundary_work": self._boundary.totals["plastic_work"],
-               "tip": self._mid_plane.tip(self._values["gdot_pl"], self.forms.gdot)}
+               "tip": self._mid_plane.tip(self._values["gdot_pl"], self.forms.gdot),
+               "integral_band_width": integral_width(2.0 * self.L, ints["mean_gdot_pl"],
+                                                     ints["mean_gdot_pl_sq"])}
         return {c: float(row[c]) for c in SERIES_COLUMNS}
 
     def reset(self):

@@ -36,7 +36,7 @@ UNITS = {
     "diffusion_work": "J/m^3", "first_law_residual": "J/m^3",
     "dt": "s", "newton_its": "1", "y": "m", "x": "m",
     "elastic_energy": "J/m^3", "boundary_work": "J/m^3", "tau_norm": "Pa",
-    "tip": "m",
+    "tip": "m", "integral_band_width": "m",
 }
 
 

@@ -43,3 +43,12 @@ def level_set_reach(x: np.ndarray, f: np.ndarray, level: float, start: float) ->
     fraction = (np.log(f0 / level) / np.log(f0 / f1) if f1 > 0.0
                 else (f0 - level) / (f0 - f1))
     return float(x[i] + (x[i + 1] - x[i]) * fraction - start)
+
+
+def integral_width(thickness: float, mean: float, mean_square: float) -> float:
+    """The width of a band from two domain means of its rate g >= 0 over a layer of this
+    thickness: thickness <g>^2 / <g^2>, the width of a band of uniform rate (the whole
+    thickness for a uniform g, 0 for g = 0).  Integrals, not one line's nodes: it moves
+    smoothly under mesh refinement where a half-maximum width along one line picks up the
+    cell-scale raggedness of a 2-D rate."""
+    return thickness * mean * mean / mean_square if mean_square > 0.0 else 0.0

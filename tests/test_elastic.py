@@ -6,6 +6,7 @@ error."""
 import dataclasses
 
 import numpy as np
+import pytest
 import ufl
 from mpi4py import MPI
 
@@ -19,7 +20,7 @@ from fem_gouge.forms import ElasticForms
 from fem_gouge.params import Params
 from fem_gouge.runner import simulate
 from fem_gouge.solver import BorderedSolver, NewtonOptions
-from fem_gouge.widths import level_set_reach
+from fem_gouge.widths import integral_width, level_set_reach
 
 END = 0.17      # just past the stress peak: the band has formed
 # fixed steps, Newton to 1e-10: adaptive runs take the same steps only while every
@@ -55,6 +56,23 @@ def test_x_invariant_elastic_layer_reproduces_the_band():
     np.testing.assert_allclose(p2["tau_norm"], s1["stress"][-1], rtol=1e-8)
     tau = compat.values(layer.output_fields()["tau"])
     assert np.abs(tau[0::2]).max() <= 1e-8 * s1["stress"][-1]
+    # the integral width is the band's 2 L <g>^2 / <g^2>, the means by the vertex rule
+    # (trapezoids on the band's nodes)
+    y, g = p1["y"], p1["gdot_pl"]
+    mass = np.diff(np.concatenate([[y[0]], 0.5 * (y[1:] + y[:-1]), [y[-1]]]))
+    thickness = y[-1] - y[0]
+    width = integral_width(thickness, mass @ g / thickness, mass @ g ** 2 / thickness)
+    assert 0.05 < width < 0.5 * thickness
+    assert abs(s2["integral_band_width"][-1] - width) <= 1e-8 * width
+
+
+def test_integral_width_of_uniform_bands():
+    """A band of uniform rate over b of a layer 2: width b; the whole layer flowing alike: 2;
+    no flow: 0."""
+    for b in (0.1, 0.7, 2.0):
+        g0 = 3.0
+        assert integral_width(2.0, g0 * b / 2.0, g0 ** 2 * b / 2.0) == pytest.approx(b, rel=1e-15)
+    assert integral_width(2.0, 0.0, 0.0) == 0.0
 
 
 def test_component_spaces_map_into_V_as_collapse_does():
