@@ -33,7 +33,8 @@ Linear solvers (NewtonOptions.linear_solver, the scenario option of the same nam
   those of the exact solve.
   Forms without s but with an elliptic block (RowLayout.elliptic: the elastic layer's w) get
   PCFIELDSPLIT Schur over (rest, w) instead: the rest (gamma_pl, chi, a: diagonal-dominated,
-  local but for the chi diffusion) by block Jacobi + ILU(0), the Schur complement on w by one
+  local but for the chi diffusion) by additive Schwarz (overlap 1, ILU(0) on each rank's
+  part; on one rank plain ILU(0)), the Schur complement on w by one
   BoomerAMG V-cycle on S_p = A_ww - A_wr B^-1 A_rw, B the 2x2 gamma_pl blocks of each cell
   (_EllipticSchur): the elastic operator softened by the plastic tangent.  ~7-9 Krylov
   iterations per Newton iteration before the peak and once a band spans the layer, where
@@ -96,7 +97,7 @@ from .periodic import PeriodicRows
 KRYLOV_RTOL = 1e-9   # relative residual reduction of one Krylov solve
 ELASTIC_SPLIT = {"pc_type": "fieldsplit", "pc_fieldsplit_type": "schur",
                  "pc_fieldsplit_schur_fact_type": "full",
-                 "fieldsplit_rest_ksp_type": "preonly", "fieldsplit_rest_pc_type": "bjacobi",
+                 "fieldsplit_rest_ksp_type": "preonly", "fieldsplit_rest_pc_type": "asm",
                  "fieldsplit_w_ksp_type": "preonly"}
 _REASON = PETSc.SNES.ConvergedReason
 
@@ -545,7 +546,7 @@ class BorderedSolver:
         """PETSc options (without prefix) of the 'krylov' linear solver (the splits of
         index_sets): FGMRES, PCFIELDSPLIT Schur over (fields 'f', stress 's') with BoomerAMG on
         the field block; over ('rest', elliptic block 'w'), PCFIELDSPLIT Schur (full
-        factorisation) with block Jacobi + ILU(0) on the rest and BoomerAMG on the Schur
+        factorisation) with additive Schwarz + ILU(0) on the rest and BoomerAMG on the Schur
         complement's preconditioning matrix S_p of _EllipticSchur; without a split BoomerAMG on
         the whole matrix."""
         amg = {"pc_type": "hypre", "pc_hypre_type": "boomeramg"}
