@@ -108,7 +108,8 @@ def case(cells: float, solver: str, band, steps: int = STEPS) -> dict:
     walls = np.array([r[0] for r in rows])
     its = sum(r[1] for r in rows)
     return dict(cells=prob.stats()["cells"], dofs=prob.stats()["dofs"], solver=solver,
-                ranks=comm.size, s_per_step_median=float(np.median(walls)),
+                ranks=comm.size, s_per_step=[round(float(w), 4) for w in walls],
+                s_per_step_median=float(np.median(walls)),
                 s_per_step_min=float(walls.min()), newton_per_step=its / steps,
                 krylov_per_newton=sum(r[2] for r in rows) / its if solver == "krylov" else 1.0,
                 setup_s=setup, stress=prob.stress, load_avg=os.getloadavg()[0])
