@@ -248,6 +248,8 @@ class BorderedSolver:
         M = PETSc.Mat().createAIJ(((self.n_loc, self.N), (self.n_loc, self.N)), comm=self.comm)
         M.setPreallocationCSR((self._ai, self._aj))
         M.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+        # every rank sets its own rows only (setValuesCSR): no rendezvous in MatAssemblyBegin
+        M.setOption(PETSc.Mat.Option.NO_OFF_PROC_ENTRIES, True)
         M.assemble()
         self.M = M
 
@@ -711,6 +713,7 @@ class _EllipticSchur:
         self._bv = np.zeros(bi[-1])
         self.B = PETSc.Mat().createAIJ(((n_rest, rest.getSize()),) * 2, comm=comm)
         self.B.setPreallocationCSR((self._bi, self._bj))
+        self.B.setOption(PETSc.Mat.Option.NO_OFF_PROC_ENTRIES, True)
         self.B.assemble()
         self._M = solver.M
         self._A_wr = self._A_rw = self._A_ww = self._T = None
