@@ -22,9 +22,9 @@ plus elastic_energy (int |tau|^2/(2G) dA / |Omega|), boundary_work (int stress g
 work of the boundary tractions per unit volume; elastic_energy - its initial value +
 plastic_work = boundary_work up to the time-integration error), tip (MidPlane.tip: how far
 the band reaches along y = 0 from the perturbation's centre x_c) and integral_band_width
-(2 L <gdot_pl>^2 / <gdot_pl^2>, the means over the layer: fem_gouge.widths.integral_width).  The nodal fields gdot_pl, |tau|
-and tau are the vertex-rule averages of their cell values around each node (at a node where
-every cell has the same tau, exactly the law there).
+(2 L <gdot_pl>^2 / <gdot_pl^2>, the means over the layer: fem_gouge.widths.integral_width).
+The nodal fields gdot_pl, |tau| and tau are the vertex-rule averages of their cell values
+around each node (at a node where every cell has the same tau, exactly the law there).
 """
 from __future__ import annotations
 

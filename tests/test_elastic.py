@@ -56,12 +56,11 @@ def test_x_invariant_elastic_layer_reproduces_the_band():
     np.testing.assert_allclose(p2["tau_norm"], s1["stress"][-1], rtol=1e-8)
     tau = compat.values(layer.output_fields()["tau"])
     assert np.abs(tau[0::2]).max() <= 1e-8 * s1["stress"][-1]
-    # the integral width is the band's 2 L <g>^2 / <g^2>, the means by the vertex rule
-    # (trapezoids on the band's nodes)
+    # the integral width is the band's 2 L <g>^2 / <g^2>, the means by the vertex rule (on
+    # the band's P1 nodes the trapezoidal rule)
     y, g = p1["y"], p1["gdot_pl"]
-    mass = np.diff(np.concatenate([[y[0]], 0.5 * (y[1:] + y[:-1]), [y[-1]]]))
     thickness = y[-1] - y[0]
-    width = integral_width(thickness, mass @ g / thickness, mass @ g ** 2 / thickness)
+    width = integral_width(thickness, np.trapz(g, y) / thickness, np.trapz(g ** 2, y) / thickness)
     assert 0.05 < width < 0.5 * thickness
     assert abs(s2["integral_band_width"][-1] - width) <= 1e-8 * width
 
