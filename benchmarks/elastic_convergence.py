@@ -31,6 +31,7 @@ from mpi4py import MPI
 from fem_gouge import compat, scenario
 from fem_gouge.elastic import ElasticLayerProblem
 from fem_gouge.runner import simulate
+from fem_gouge.widths import integral_width
 
 ARRIVALS = (0.25, 0.5, 1.0, 2.0, 3.9)      # m from the spot
 STRAINS = (0.2, 0.25, 0.3)
@@ -59,7 +60,7 @@ def region_widths(prob: ElasticLayerProblem) -> dict:
         s = (x >= x0) & (x < x1)
         sums = prob.comm.allreduce(np.array([m[s].sum(), (m[s] * gv[s]).sum(),
                                              (m[s] * gv[s] ** 2).sum()]), op=MPI.SUM)
-        out[f"{x0:g}-{x1:g}"] = 2.0 * prob.L * sums[1] ** 2 / (sums[0] * sums[2])
+        out[f"{x0:g}-{x1:g}"] = integral_width(2.0 * prob.L, sums[1] / sums[0], sums[2] / sums[0])
     return out
 
 
@@ -85,14 +86,6 @@ def run(h_min: float, end: float, structured: bool, options: dict) -> dict:
                 end_stress=float(series["stress"][-1]))
 
 
-def _option(item: str) -> tuple:
-    name, _, text = item.partition("=")
-    try:
-        return name, json.loads(text)
-    except json.JSONDecodeError:
-        return name, text
-
-
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--h-min", nargs="+", type=float, default=[0.1, 0.05])
@@ -103,9 +96,9 @@ def main():
     parser.add_argument("--structured", action="store_true",
                         help="quadrilaterals in columns, nx = W / h_min")
     parser.add_argument("--set", nargs="+", default=[], metavar="NAME=VALUE",
-                        help="other scenario options (values as JSON or strings)")
+                        help="other scenario options, parsed as fem-gouge run --set parses them")
     args = parser.parse_args()
-    options = dict(_option(item) for item in args.set)
+    options = scenario.parse_overrides(args.set)
     for name, value in (("rtol", args.rtol), ("fine_width", args.fine_width)):
         if value is not None:
             options[name] = value

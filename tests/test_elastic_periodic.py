@@ -81,9 +81,9 @@ def test_x_invariant_periodic_layer_is_the_free_one():
 def mirror_runs():
     """Scene (a) small: the periodic layer [0, 1] with the spot on its seam x = 0 and its
     mirror half [0, 0.5] with the spot on the traction-free end, structured quadrilaterals
-    (h_min 0.1 in |y| < 0.3; nx 10 and 5: the half's mesh is the full one's left half, and the full mesh is mirror
-    symmetric about x = 0.5), fixed BDF2 steps, Newton to 1e-10, D0 = 1 (the chi diffusion's
-    facet term is zero on both mirror lines by symmetry)."""
+    (h_min 0.1 in |y| < 0.3; nx 10 and 5: the half's mesh is the full one's left half, and
+    the full mesh is mirror symmetric about x = 0.5), fixed BDF2 steps, Newton to 1e-10,
+    D0 = 1 (the chi diffusion's facet term is zero on both mirror lines by symmetry)."""
     base = scenario.load("elastic-weak-spot").with_options(
         h_min=0.1, h_max=0.4, fine_width=0.3, end_strain=0.18, output_every=0,
         cell_type="quadrilateral", **FIXED)
