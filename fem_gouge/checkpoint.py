@@ -76,7 +76,7 @@ def _meta_digest(meta: dict) -> str:
 
 # options added after checkpoints were first written, at the value that reproduces the runs
 # before them: left out of scenario_hash at that value, so those checkpoints still resume
-HASH_NEUTRAL = {"ends": "free"}
+HASH_NEUTRAL = {"ends": "free", "columns": False}
 
 
 def scenario_hash(scn) -> str:

@@ -173,7 +173,8 @@ def _inspect_msh(gmsh, path: Path, gdim, want_tdim=None):
 
 def from_options(comm, opts, layer: bool = False):
     """The mesh of a scenario's [mesh] table (MeshOptions): its msh_file, or the graded interval
-    (layer False) or the graded 2-D layer [0, W] x [-L, L] (layer True)."""
+    (layer False) or the graded 2-D layer [0, W] x [-L, L] (layer True; columns: nx =
+    round(W / h_min))."""
     if opts.msh_file:
         mesh = read_msh(comm, opts.msh_file, tdim=2 if layer else 1)
         lo, hi = y_extent(mesh)
@@ -183,7 +184,8 @@ def from_options(comm, opts, layer: bool = False):
                                  f"L = {opts.L:g} asks for [-L, L]")
         return mesh
     if layer:
-        return layer_mesh(comm, opts.W, opts.L, opts.h_min, opts.h_max, opts.fine_width, opts.nx,
+        nx = max(1, round(opts.W / opts.h_min)) if opts.columns else opts.nx
+        return layer_mesh(comm, opts.W, opts.L, opts.h_min, opts.h_max, opts.fine_width, nx,
                           opts.cell_type, opts.ends == "periodic")
     return interval_mesh(comm, opts.L, opts.h_min, opts.h_max, opts.fine_width)
 

@@ -116,6 +116,9 @@ class MeshOptions:
     nx: int = option(0, "n_x", "-", "-", "2-D layer: cells along x of a structured (extruded) mesh; "
                  "0: unstructured isotropic cells", bounds="[0, 1e5]",
                  why="2-D meshes are refused above 2e7 cells")
+    columns: bool = option(False, "-", "-", "-", "2-D layer: a structured mesh in columns h_min "
+                       "wide, nx = round(W / h_min), so it follows W and h_min (not with nx > 0)",
+                       check="any")
     cell_type: str = option("triangle", "-", "-", "-", "2-D layer: 'triangle' or 'quadrilateral'",
                         check="choice", choices=("triangle", "quadrilateral"))
     ends: str = option("free", "-", "-", "-", "2-D elastic layer: its ends x = 0 and W "
@@ -127,6 +130,9 @@ class MeshOptions:
 
     def __post_init__(self):
         validate_fields(self)
+        if self.columns and self.nx:
+            raise ParameterError(f"columns = true and nx = {self.nx}: both set the cells along x; "
+                                 "give one (columns: nx = round(W / h_min))")
         if self.msh_file is not None:
             return            # the grading options are not used; the file must span [-L, L]
         if self.h_min > self.h_max:

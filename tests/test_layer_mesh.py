@@ -32,6 +32,18 @@ def test_structured_layer_extrudes_the_interval_mesh(cell_type):
     assert M.y_extent(layer) == (-1.0, 1.0)
 
 
+def test_columns_follow_W_and_h_min():
+    """[mesh] columns = true: nx = round(W / h_min) columns, each h_min wide, whatever W and
+    h_min are set to; refused beside an nx of its own."""
+    base = scenario.load("layer-2d").with_options(nx=0, columns=True, **OPTS)
+    for W, h_min in ((0.4, 2e-2), (0.3, 5e-2)):
+        layer = M.from_options(COMM, base.with_options(W=W, h_min=h_min).mesh, layer=True)
+        x = np.unique(np.round(all_coordinates(layer)[:, 0], 12))
+        np.testing.assert_allclose(x, np.linspace(0.0, W, round(W / h_min) + 1), atol=1e-12)
+    with pytest.raises(ParameterError, match="columns = true and nx = 4"):
+        base.with_options(nx=4)
+
+
 @pytest.mark.parametrize("cell_type", ["triangle", "quadrilateral"])
 def test_unstructured_layer_is_graded_toward_the_mid_plane(cell_type):
     layer = M.layer_mesh(COMM, W=0.5, nx=0, cell_type=cell_type, **OPTS)

@@ -125,14 +125,17 @@ def test_interrupted_transient_run_resumes_to_the_uninterrupted_result(tmp_path)
 
 
 def test_an_option_added_at_its_neutral_value_keeps_the_scenario_hash():
-    """A checkpoint written before [mesh] ends existed carries the hash of the options without
-    it; with ends = 'free' (what those runs did) the hash is still that one, so the checkpoint
-    resumes; ends = 'periodic' is another scenario."""
+    """A checkpoint written before [mesh] ends and columns existed carries the hash of the
+    options without them; with ends = 'free' and columns = false (what those runs did) the hash
+    is still that one, so the checkpoint resumes; ends = 'periodic' or columns = true is another
+    scenario."""
     from fem_gouge import checkpoint, scenario
-    scn = scenario.load("elastic-weak-spot")
+    scn = scenario.load("elastic-weak-spot").with_options(columns=False)
     before = scenario.to_options(scn)
     assert before["options"].pop("ends") == "free"
+    assert before["options"].pop("columns") is False
     assert checkpoint.scenario_hash(scn) == \
         checkpoint._sha256_text(checkpoint._canonical(before))
-    assert checkpoint.scenario_hash(scn.with_options(ends="periodic")) != \
-        checkpoint.scenario_hash(scn)
+    for other in (dict(ends="periodic"), dict(columns=True)):
+        assert checkpoint.scenario_hash(scn.with_options(**other)) != \
+            checkpoint.scenario_hash(scn)
