@@ -14,9 +14,10 @@ halved from mesh to mesh (h_min in |y| < fine_width, the scenario's unless --fin
     .venv/bin/python benchmarks/elastic_convergence.py --h-min 0.1 0.05
     mpirun -n 2 .venv/bin/python benchmarks/elastic_convergence.py --h-min 0.025
 
---structured: quadrilaterals in columns (nx = W / h_min: every vertical line of nodes is the
-graded 1-D mesh) instead of unstructured triangles; --set name=value: any other scenario
-option, e.g. amplitude=0 (no spot: the x-invariant layer, whose band is the 1-D band's).
+The mesh is the scenario's: triangles in columns h_min wide (columns = true: every vertical line
+of nodes is the graded 1-D mesh).  --set name=value: any other scenario option, e.g.
+amplitude=0 (no spot: the x-invariant layer, whose band is the 1-D band's), columns=false
+(unstructured isotropic triangles), cell_type=quadrilateral (quadrilaterals in columns).
 
 One JSON line per mesh on stdout (wall time, steps, cells, the numbers above).
 """
@@ -64,18 +65,16 @@ def region_widths(prob: ElasticLayerProblem) -> dict:
     return out
 
 
-def run(h_min: float, end: float, structured: bool, options: dict) -> dict:
+def run(h_min: float, end: float, options: dict) -> dict:
     scn = scenario.load("elastic-weak-spot").with_options(
         h_min=h_min, h_max=4 * h_min, end_strain=end, output_every=0, output_strains=(),
         profiles=tuple(e for e in STRAINS if e < end), **options)
-    if structured:
-        scn = scn.with_options(nx=round(scn.mesh.W / h_min), cell_type="quadrilateral")
     prob = ElasticLayerProblem(scn, comm=MPI.COMM_WORLD)
     t = time.perf_counter()
     series, stepper = simulate(scn, prob)
     e = series["strain"]
     return dict(h_min=h_min, fine_width=scn.mesh.fine_width, rtol=scn.solver.rtol,
-                cell_type=scn.mesh.cell_type, nx=scn.mesh.nx, options=options,
+                cell_type=scn.mesh.cell_type, columns=scn.mesh.columns, options=options,
                 ranks=MPI.COMM_WORLD.size, cells=prob.stats()["cells"],
                 wall_s=time.perf_counter() - t, steps=stepper.state.steps,
                 arrival=arrival_times(series),
@@ -93,8 +92,6 @@ def main():
     parser.add_argument("--end", type=float, default=max(STRAINS))
     parser.add_argument("--fine-width", type=float,
                         help="half-width of the zone meshed at h_min (the scenario's: 0.6 m)")
-    parser.add_argument("--structured", action="store_true",
-                        help="quadrilaterals in columns, nx = W / h_min")
     parser.add_argument("--set", nargs="+", default=[], metavar="NAME=VALUE",
                         help="other scenario options, parsed as fem-gouge run --set parses them")
     args = parser.parse_args()
@@ -103,7 +100,7 @@ def main():
         if value is not None:
             options[name] = value
     for h in args.h_min:
-        row = run(h, args.end, args.structured, options)
+        row = run(h, args.end, options)
         if MPI.COMM_WORLD.rank == 0:
             print(json.dumps(row), flush=True)
 

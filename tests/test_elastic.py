@@ -269,9 +269,10 @@ def test_a_band_runs_from_the_weak_spot_in_the_elastic_layer_only():
                                                           end_strain=0.18, output_every=0)
     g = scn.loading.gdot
     s, _ = simulate(scn, ElasticLayerProblem(scn))
-    assert s["tip"][0] == 0.0 and s["tip"].max() == 1.0
+    # the far end: x = 1 to the round-off of the mesh's node coordinates (extruded in columns)
+    assert s["tip"][0] == 0.0 and s["tip"].max() == pytest.approx(1.0, abs=1e-12)
     reach = np.maximum.accumulate(s["tip"])
-    first = [s["time"][np.argmax(reach >= d)] for d in (0.1, 0.3, 0.6, 1.0)]
+    first = [s["time"][np.argmax(reach >= d)] for d in (0.1, 0.3, 0.6, 1.0 - 1e-12)]
     assert np.all(np.diff(first) > 0), first
     thin = dataclasses.replace(scn, kind="layer")
     prob = BandProblem(thin)

@@ -86,7 +86,7 @@ def mirror_runs():
     D0 = 1 (the chi diffusion's facet term is zero on both mirror lines by symmetry)."""
     base = scenario.load("elastic-weak-spot").with_options(
         h_min=0.1, h_max=0.4, fine_width=0.3, end_strain=0.18, output_every=0,
-        cell_type="quadrilateral", **FIXED)
+        cell_type="quadrilateral", columns=False, **FIXED)
     out = {}
     for name, kw in (("half", dict(W=0.5, nx=5)), ("full", dict(W=1.0, nx=10, ends="periodic"))):
         scn = base.with_options(**kw)

@@ -1,4 +1,4 @@
-"""Checkpoints of kind 'elastic-layer' (a small weak-spot layer, 138 cells): an interrupted run
+"""Checkpoints of kind 'elastic-layer' (a small weak-spot layer, 180 cells): an interrupted run
 resumes to the uninterrupted result to 1e-12 on the same number of ranks (series.csv and the
 last fields, the boundary work and the plastic strain field among them); a checkpoint of one
 rank resumes on two and one of two ranks (a Ctrl-C to mpirun) on one, within twice the
