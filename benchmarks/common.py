@@ -20,6 +20,7 @@ import fnmatch
 import json
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -106,3 +107,11 @@ def write_results(entry: dict, path: Path = RESULTS, key: str = ""):
         fh.write("\n")
     os.chmod(tmp, 0o644)
     os.replace(tmp, path)
+
+
+def mpirun(n: int, script, *args, timeout=3600) -> subprocess.CompletedProcess:
+    """`mpirun -n n python script args` (as root, oversubscribed if need be), output captured."""
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    return subprocess.run(["mpirun", "-n", str(n), sys.executable, str(script), *map(str, args)],
+                          env=env, capture_output=True, text=True, timeout=timeout)

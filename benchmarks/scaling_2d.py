@@ -37,7 +37,6 @@ import datetime
 import json
 import os
 import resource
-import subprocess
 import sys
 import tempfile
 import time
@@ -47,8 +46,8 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from common import (CaseFailed, check_injected, machine, options, parse,  # noqa: E402
-                    read_results, run, write_results)
+from common import (CaseFailed, check_injected, machine, mpirun, options,  # noqa: E402
+                    parse, read_results, run, write_results)
 
 PLOT_NAME = "scaling_2d.png"
 KEY = "scaling_2d"
@@ -168,13 +167,6 @@ def run_case(args):
 
 
 # --- the driver ---------------------------------------------------------------------------------
-def mpirun(n: int, *args, timeout=3600):
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
-    return subprocess.run(["mpirun", "-n", str(n), sys.executable, __file__, *map(str, args)],
-                          env=env, capture_output=True, text=True, timeout=timeout)
-
-
 def drive(args):
     with tempfile.TemporaryDirectory(prefix="fem_gouge_scaling_2d_") as work:
         entry = _drive(args, Path(work))       # band states and case files of this invocation
@@ -214,7 +206,7 @@ def _drive(args, work: Path) -> dict:
             for ranks in (1, 2):
                 out = work / f"case_{int(cells)}_{solver}_{ranks}.json"
                 t = time.perf_counter()
-                proc = mpirun(ranks, "--case", "--cells", cells, "--solver", solver,
+                proc = mpirun(ranks, __file__, "--case", "--cells", cells, "--solver", solver,
                               "--state", state, "--steps", steps, "--repeats", repeats,
                               "--case-out", out)
                 if proc.returncode != 0:

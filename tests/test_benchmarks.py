@@ -22,7 +22,8 @@ BENCHMARKS = ROOT / "benchmarks"
 # script -> its key of results.json
 SCRIPTS = {"work_precision": "work_precision", "cost_per_step": "cost_per_step",
            "hard_cases": "hard_cases", "scaling_2d": "scaling_2d", "startup": "startup",
-           "stacks": "stacks", "fit_roundtrip": "fit_roundtrip", "batch": "batch"}
+           "stacks": "stacks", "fit_roundtrip": "fit_roundtrip", "batch": "batch",
+           "parallel_ceiling": "parallel_ceiling"}
 RECORDED = {"other_study": {"recorded": True}}
 
 
