@@ -114,7 +114,7 @@ class MeshOptions:
                   bounds=f"(0, {LENGTH_MAX}]", why="a layer longer than 10 km is a fault, not a "
                                                    "sample")
     nx: int = option(0, "n_x", "-", "-", "2-D layer: cells along x of a structured (extruded) mesh; "
-                 "0: unstructured isotropic cells", bounds="[0, 1e5]",
+                 "0: unstructured isotropic cells (unless columns)", bounds="[0, 1e5]",
                  why="2-D meshes are refused above 2e7 cells")
     columns: bool = option(False, "-", "-", "-", "2-D layer: a structured mesh in columns h_min "
                        "wide, nx = round(W / h_min), so it follows W and h_min (not with nx > 0)",
