@@ -15,7 +15,9 @@ from conftest import ROOT
 
 SYSTEM_PYTHON = "/usr/bin/python3"
 END_STRAIN = "0.02"
-LAYER_COARSE = ["--set", "nx=4", "--set", "h_min=0.05", "--set", "h_max=0.1"]
+# 4 columns of cells along x for every layer scenario (columns = false: nx is given here)
+LAYER_COARSE = ["--set", "nx=4", "--set", "columns=false", "--set", "h_min=0.05", "--set",
+                "h_max=0.1"]
 NOT_SOURCES = shutil.ignore_patterns(".git", ".venv", "results", "build", "*.egg-info",
                                      "__pycache__", ".pytest_cache")
 
