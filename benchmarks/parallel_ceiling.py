@@ -1,6 +1,6 @@
 """What 2 ranks can gain on this machine at best, beside what the elastic layer's solver gains.
 
-    .venv/bin/python benchmarks/parallel_ceiling.py              # 8 alternating pairs (~4 min)
+    .venv/bin/python benchmarks/parallel_ceiling.py              # 8 alternating pairs (~10 min)
     .venv/bin/python benchmarks/parallel_ceiling.py --smoke      # 1 pair, small work, no solver
 
 The ceiling: the same perfectly parallel work (a floating-point loop in the interpreter, no
@@ -35,7 +35,7 @@ from common import (CaseFailed, check_injected, machine, mpirun, now, options,  
 
 KEY = "parallel_ceiling"
 PAIRS = 8
-CHUNKS, CHUNK_WORK = 400, 50_000          # loop iterations per chunk: ~5-7 ms on one rank
+CHUNKS, CHUNK_WORK = 400, 50_000          # loop iterations per chunk: 4-6 ms on one rank
 SOLVER_CELLS, SOLVER_STEPS = 1e5, 5
 HERE = Path(__file__).resolve().parent
 
