@@ -26,7 +26,6 @@ import json
 import time
 
 import numpy as np
-import ufl
 from mpi4py import MPI
 
 from fem_gouge import compat, scenario
@@ -48,14 +47,13 @@ def arrival_times(series: dict) -> dict:
 
 
 def region_widths(prob: ElasticLayerProblem) -> dict:
-    """{"x0-x1": 2 L <g>^2 / <g^2> over x0 <= x < x1} of the nodal gdot_pl g (lumped means)."""
-    g = prob.outputs.output_fields()["gdot_pl"]
-    Q = g.function_space
-    lumped = compat.form(ufl.TestFunction(Q) * ufl.dx)
-    mass = compat.create_vector(lumped)
-    compat.assemble_vector_into(mass, lumped)
-    n = compat.owned_nodes(Q)
-    x, m, gv = compat.dof_coordinates(Q)[:n, 0], mass.array_r[:n], compat.values(g)[:n]
+    """{"x0-x1": 2 L <g>^2 / <g^2> over x0 <= x < x1} of the nodal gdot_pl g (lumped means:
+    the forms' vertex-rule mass of the chi nodes, the P1 space of g)."""
+    fm = prob.forms
+    n = compat.owned_nodes(fm.Q)
+    x = compat.dof_coordinates(fm.Q)[:n, 0]
+    m = fm.lumped_mass[fm.owned("chi")]
+    gv = compat.values(prob.outputs.output_fields()["gdot_pl"])[:n]
     out = {}
     for x0, x1 in REGIONS:
         s = (x >= x0) & (x < x1)

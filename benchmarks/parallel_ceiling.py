@@ -29,7 +29,8 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
 from common import (CaseFailed, check_injected, machine, mpirun, now, options,  # noqa: E402
                     parse, run, write_results)
 
@@ -37,7 +38,6 @@ KEY = "parallel_ceiling"
 PAIRS = 8
 CHUNKS, CHUNK_WORK = 400, 50_000          # loop iterations per chunk: 4-6 ms on one rank
 SOLVER_CELLS, SOLVER_STEPS = 1e5, 5
-HERE = Path(__file__).resolve().parent
 
 
 def spin(chunks: int, work: int, barrier_every_chunk: bool) -> float:
