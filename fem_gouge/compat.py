@@ -378,8 +378,9 @@ def first_colliding_cells(mesh, points: np.ndarray) -> np.ndarray:
 
 
 def eval_at(u, points: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """Values (n, value size) of the Function u at points (n, 3) inside the local cells."""
-    return u.eval(points, cells)
+    """Values (n, value size) of the Function u at points (n, 3) inside the local cells (0.5 and
+    0.9: Function.eval flattens the result of a single point to (value size,))."""
+    return np.reshape(u.eval(points, cells), (len(points), -1))
 
 
 # --- partition-independent numbering (checkpoints) --------------------------------------------

@@ -44,6 +44,22 @@ def test_columns_follow_W_and_h_min():
         base.with_options(nx=4)
 
 
+def test_point_values_keep_their_shape_for_a_single_point():
+    """compat.eval_at gives (n, value size) for n = 1 too (dolfinx's Function.eval flattens one
+    point's values): a rank that holds a single point of the mid-line (band_outputs.MidLine,
+    seen with elastic-weak-spot at h_min 0.1 on 2 ranks) samples it like any other."""
+    layer = M.layer_mesh(COMM, W=0.4, nx=4, **OPTS)
+    u = compat.function(compat.p1_space(layer, 1), "u")
+    compat.interpolate(u, lambda x: 1.0 + x[0] + 2.0 * x[1])
+    points = np.array([[0.2, 0.1, 0.0], [0.3, -0.5, 0.0]])
+    cells = compat.first_colliding_cells(layer, points)
+    for k in range(len(points)):
+        if cells[k] >= 0:
+            values = compat.eval_at(u, points[k:k + 1], cells[k:k + 1])
+            assert values.shape == (1, 1)
+            assert values[0, 0] == pytest.approx(1.0 + points[k, 0] + 2.0 * points[k, 1])
+
+
 @pytest.mark.parametrize("cell_type", ["triangle", "quadrilateral"])
 def test_unstructured_layer_is_graded_toward_the_mid_plane(cell_type):
     layer = M.layer_mesh(COMM, W=0.5, nx=0, cell_type=cell_type, **OPTS)
